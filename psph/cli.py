@@ -1,0 +1,112 @@
+"""Command line: ``psph run | compare | info | bench``.
+
+Errors the user can fix (a bad scene, a missing file, an unwritable output
+directory) print one line, ``psph: error: ...``, and exit with status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+
+def _world_size() -> int:
+    for var in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS"):
+        if var in os.environ:
+            return int(os.environ[var])
+    return 1
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="psph", description="SPH, ASPH and GASPHER gas dynamics")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run a scene file")
+    r.add_argument("scene", help="TOML scene file, e.g. jobs/sod_a.toml")
+    r.add_argument("--out", help="output directory (default runs/<scene name>/)")
+    r.add_argument("--preset", help="apply the scene's [presets.NAME] overrides")
+    r.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a scene key (repeatable), e.g. --set kernel.type=cubic")
+    r.add_argument("--steps", type=int, help="stop when the step counter reaches N")
+    r.add_argument("--end-time", type=float, help="override the scene's end time")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace the snapshots of an earlier run in the output directory")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    c = sub.add_parser("compare", help="compare a 1D shock-tube snapshot with the exact solution")
+    c.add_argument("snapshot")
+    c.add_argument("--out", help="PNG path (default: next to the snapshot)")
+    c.add_argument("--window", nargs=2, type=float, metavar=("A", "B"),
+                   help="x range of the error norms (default: around the waves)")
+
+    i = sub.add_parser("info", help="summarise a snapshot")
+    i.add_argument("file")
+
+    b = sub.add_parser("bench", help="pair-interaction throughput of the density and force loops")
+    b.add_argument("--quick", action="store_true", help="small problem sizes")
+    b.add_argument("--out", default="benchmarks/results", help="directory for the results")
+    return p
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    from psph.io.snapshot import SnapshotError
+    from psph.run import OutputError
+    from psph.scene import SceneError
+    from psph.simulation import SimulationError
+
+    try:
+        return _dispatch(args)
+    except (SceneError, OutputError, SnapshotError, SimulationError) as exc:
+        print(f"psph: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("psph: interrupted", file=sys.stderr)
+        return 130
+
+
+def _dispatch(args) -> int:
+    if args.command == "run":
+        return _run(args)
+    if args.command == "compare":
+        from psph.analysis.shocktube import compare_snapshot
+        text, _ = compare_snapshot(args.snapshot, args.out,
+                                   tuple(args.window) if args.window else None)
+        print(text)
+        return 0
+    if args.command == "info":
+        from psph.io.info import snapshot_info
+        print(snapshot_info(args.file))
+        return 0
+    if args.command == "bench":
+        from psph.bench import run_loop_benchmark
+        run_loop_benchmark(quick=args.quick, out_dir=args.out)
+        return 0
+    return 2
+
+
+def _run(args) -> int:
+    from psph.run import run_scene
+    from psph.scene import load_scene
+
+    scene = load_scene(args.scene, args.preset, args.set)
+    out = args.out or os.path.join("runs", scene.name)
+    domain = None
+    rank = 0
+    if _world_size() > 1:
+        from psph.decomposition.domain import MPIDomain
+        from mpi4py import MPI
+        domain = MPIDomain.for_scene(scene, MPI.COMM_WORLD)
+        rank = domain.rank
+    if rank == 0:
+        print(f"psph: running {scene.name!r} ({scene.source}), kernel {scene.kernel.type}, "
+              f"{scene.dim}D, -> {out}", file=sys.stderr)
+    summary = run_scene(scene, out, steps=args.steps, end_time=args.end_time,
+                        progress=not args.quiet, overwrite=args.overwrite, domain=domain)
+    if rank == 0:
+        print(summary.text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,19 @@
+"""Domain decomposition: ORB boxes, ghost (halo) exchange and migration.
+
+Every function takes the communicator as its first argument (an mpi4py
+communicator, or None for a serial run); nothing here grabs COMM_WORLD.
+"""
+
+from .ghosts import GhostPlan, exchange_arrays, ghost_candidates, ghost_exchange_plan, migrate
+from .orb import OrbTree, load_imbalance, orb_decompose
+
+__all__ = [
+    "OrbTree",
+    "orb_decompose",
+    "load_imbalance",
+    "GhostPlan",
+    "ghost_candidates",
+    "ghost_exchange_plan",
+    "exchange_arrays",
+    "migrate",
+]

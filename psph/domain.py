@@ -1,0 +1,80 @@
+"""The serial domain: periodic wrapping and periodic-image ghosts on one process.
+
+A domain owns what crosses a boundary: wrapping positions, importing ghost
+particles within the interaction cutoff (periodic images here; neighbouring
+ranks' particles too in :mod:`psph.decomposition`), refreshing the ghosts'
+density-pass results (the second exchange of DESIGN.md section 2) and the
+global reductions.  The simulation only talks to this interface, so the MPI
+domain slots in without touching the step loop.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from psph.decomposition.ghosts import ghost_candidates
+
+
+class SerialDomain:
+    """One process owns every particle; ghosts are periodic images.
+
+    Parameters
+    ----------
+    box_lo, box_hi : (3,) arrays
+        The domain; on periodic axes the period is box_hi - box_lo.
+    periodic : sequence of bool (length 3)
+    dim : int
+    """
+
+    nranks = 1
+    rank = 0
+    comm = None
+
+    def __init__(self, box_lo, box_hi, periodic, dim):
+        self.box_lo = np.asarray(box_lo, dtype=float)
+        self.box_hi = np.asarray(box_hi, dtype=float)
+        self.periodic = np.asarray(periodic, dtype=bool)
+        self.dim = dim
+        self.period = np.where(self.periodic, self.box_hi - self.box_lo, 0.0)
+        self._src = np.zeros(0, dtype=np.int64)
+
+    def wrap(self, pos: np.ndarray) -> None:
+        """Put positions on periodic axes back into [lo, hi)."""
+        for a in np.flatnonzero(self.periodic):
+            lo, L = self.box_lo[a], self.period[a]
+            x = pos[:, a]
+            out = (x < lo) | (x >= lo + L)
+            if out.any():
+                x[out] = lo + np.mod(x[out] - lo, L)
+                # mod can round up to exactly L
+                x[x >= lo + L] = lo
+
+    def ghost_import(self, fields: dict, cutoff: float) -> dict:
+        """Ghost copies of the owned fields (positions shifted by the period)."""
+        if not self.periodic.any():
+            self._src = np.zeros(0, dtype=np.int64)
+            return {k: v[:0] for k, v in fields.items()}
+        pos = fields["position"]
+        idx, shifts = ghost_candidates(pos[:, : self.dim], self.box_lo[: self.dim],
+                                       self.box_hi[: self.dim], cutoff,
+                                       self.period[: self.dim])
+        self._src = idx
+        out = {k: v[idx] for k, v in fields.items()}
+        p = out["position"]
+        p[:, : self.dim] += shifts
+        return out
+
+    def ghost_update(self, fields: dict) -> dict:
+        """The second exchange: density-pass results for the current ghosts."""
+        return {k: v[self._src] for k, v in fields.items()}
+
+    def migrate(self, store) -> None:
+        """Nothing leaves a single-process domain."""
+
+    def sum(self, x):
+        return np.asarray(x, dtype=float).copy()
+
+    def min(self, x: float) -> float:
+        return float(x)
+
+    def max(self, x: float) -> float:
+        return float(x)

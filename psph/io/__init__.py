@@ -1,0 +1,1 @@
+"""Input and output: snapshots (SWIFT-style HDF5), statistics, checkpoints."""

@@ -1,0 +1,218 @@
+"""HDF5 snapshots in the SWIFT layout (DESIGN.md section 5).
+
+One file per output.  ``/Header`` carries length-1 array attributes (a scalar
+makes swiftsimio fail), ``/Units`` the five cgs units, ``/PartType0`` the
+particle datasets, each with the five unit-exponent attributes.  1D and 2D
+runs still store 3-component ``Coordinates`` and ``Velocities``.  The resolved
+scene (TOML text) and the psph version are stored in ``/Parameters`` so that a
+snapshot says how it was made.
+"""
+from __future__ import annotations
+
+import os
+import tomllib
+from dataclasses import dataclass, field
+
+import h5py
+import numpy as np
+
+from psph import __version__
+
+# (U_M, U_L, U_t, U_I, U_T) exponents of each field.
+_UNIT_EXPONENTS = {
+    "Coordinates": (0, 1, 0, 0, 0),
+    "Velocities": (0, 1, -1, 0, 0),
+    "Masses": (1, 0, 0, 0, 0),
+    "InternalEnergies": (0, 2, -2, 0, 0),
+    "Densities": (1, -3, 0, 0, 0),
+    "Pressures": (1, -1, -2, 0, 0),
+    "SmoothingLengths": (0, 1, 0, 0, 0),
+    "ParticleIDs": (0, 0, 0, 0, 0),
+    "Accelerations": (0, 1, -2, 0, 0),
+    "IsFixed": (0, 0, 0, 0, 0),
+}
+_UNIT_NAMES = ("U_M", "U_L", "U_t", "U_I", "U_T")
+
+# particle-store field -> (dataset name, needs 3 components)
+SNAPSHOT_FIELDS = {
+    "position": ("Coordinates", True),
+    "velocity": ("Velocities", True),
+    "mass": ("Masses", False),
+    "internal_energy": ("InternalEnergies", False),
+    "density": ("Densities", False),
+    "pressure": ("Pressures", False),
+    "smoothing_length": ("SmoothingLengths", False),
+    "ids": ("ParticleIDs", False),
+    "fixed": ("IsFixed", False),
+}
+
+
+class SnapshotError(Exception):
+    """A file that is not a readable psph/SWIFT snapshot."""
+
+
+@dataclass
+class Snapshot:
+    """One snapshot read back into memory (the whole global particle set)."""
+
+    path: str
+    time: float
+    step: int
+    dimension: int
+    box_size: np.ndarray
+    fields: dict = field(default_factory=dict)
+    scene_text: str = ""
+    code: str = "psph"
+    version: str = ""
+
+    @property
+    def scene(self) -> dict:
+        """The resolved scene the run used, as a nested dict."""
+        return tomllib.loads(self.scene_text) if self.scene_text else {}
+
+    def __getitem__(self, name):
+        return self.fields[name]
+
+    @property
+    def n_particles(self) -> int:
+        return len(self.fields["ids"])
+
+
+def _pad3(a: np.ndarray) -> np.ndarray:
+    out = np.zeros((a.shape[0], 3), dtype=np.float64)
+    out[:, : a.shape[1]] = a
+    return out
+
+
+def write_header(f: h5py.File, *, time, step, dimension, box_size, n_total, scene_text, units=None):
+    """Write /Header, /Units, /Parameters and /Code of a snapshot."""
+    hdr = f.create_group("Header")
+    box = np.zeros(3)
+    box[: len(box_size)] = box_size
+    counts = np.zeros(7, dtype=np.uint64)
+    counts[0] = n_total
+    hdr.attrs["BoxSize"] = box
+    hdr.attrs["NumPart_ThisFile"] = counts
+    hdr.attrs["NumPart_Total"] = counts
+    hdr.attrs["NumPart_Total_HighWord"] = np.zeros(7, dtype=np.uint64)
+    hdr.attrs["NumFilesPerSnapshot"] = np.array([1], dtype=np.int32)
+    hdr.attrs["MassTable"] = np.zeros(7)
+    hdr.attrs["Time"] = np.array([time], dtype=np.float64)
+    hdr.attrs["Step"] = np.array([step], dtype=np.int64)
+    hdr.attrs["Dimension"] = np.array([dimension], dtype=np.int32)
+    hdr.attrs["Redshift"] = np.array([0.0])
+    hdr.attrs["Scale-factor"] = np.array([1.0])
+    hdr.attrs["Code"] = "psph"
+    u = f.create_group("Units")
+    units = units or {}
+    for key, name in zip(_UNIT_NAMES, ("mass", "length", "time", "current", "temperature")):
+        label = {"U_M": "Unit mass in cgs (U_M)", "U_L": "Unit length in cgs (U_L)",
+                 "U_t": "Unit time in cgs (U_t)", "U_I": "Unit current in cgs (U_I)",
+                 "U_T": "Unit temperature in cgs (U_T)"}[key]
+        u.attrs[label] = np.array([float(units.get(name, 1.0))])
+    par = f.create_group("Parameters")
+    par.attrs["scene_toml"] = scene_text
+    code = f.create_group("Code")
+    code.attrs["Code"] = "psph"
+    code.attrs["psph_version"] = __version__
+
+
+def create_datasets(f: h5py.File, n_total: int, dtypes: dict) -> dict:
+    """Create the /PartType0 datasets (global size n_total); returns name -> dataset."""
+    grp = f.create_group("PartType0")
+    out = {}
+    for name, (dtype, ncomp) in dtypes.items():
+        shape = (n_total, ncomp) if ncomp > 1 else (n_total,)
+        ds = grp.create_dataset(name, shape=shape, dtype=dtype)
+        for uname, e in zip(_UNIT_NAMES, _UNIT_EXPONENTS.get(name, (0,) * 5)):
+            ds.attrs[f"{uname} exponent"] = np.array([float(e)])
+        ds.attrs["a-scale exponent"] = np.array([0.0])
+        ds.attrs["h-scale exponent"] = np.array([0.0])
+        out[name] = ds
+    return out
+
+
+def snapshot_arrays(store, fields=SNAPSHOT_FIELDS) -> dict:
+    """The datasets of a snapshot built from a particle store's active rows."""
+    out = {}
+    for key, (name, vec) in fields.items():
+        if not store.has(key):
+            continue
+        a = store.active(key)
+        if key == "fixed":
+            a = a.astype(np.uint8)
+        out[name] = _pad3(a) if vec else np.ascontiguousarray(a)
+    return out
+
+
+def write_snapshot_serial(path, arrays: dict, **header) -> None:
+    """Write a whole snapshot from one process (arrays hold all particles).
+
+    The file is written under a temporary name and renamed, so a crash never
+    leaves a half-written snapshot under the final name.
+    """
+    tmp = f"{path}.tmp{os.getpid()}"
+    n = len(arrays["ParticleIDs"])
+    with h5py.File(tmp, "w") as f:
+        write_header(f, n_total=n, **header)
+        dsets = create_datasets(
+            f, n, {k: (v.dtype, v.shape[1] if v.ndim > 1 else 1) for k, v in arrays.items()})
+        for k, v in arrays.items():
+            dsets[k][...] = v
+    os.replace(tmp, path)
+
+
+def read_snapshot(path) -> Snapshot:
+    """Read a snapshot written by psph (or a SWIFT-layout gas snapshot).
+
+    Raises
+    ------
+    SnapshotError
+        If the file is missing, is not HDF5, or lacks the SWIFT layout.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise SnapshotError(f"snapshot {path!r} does not exist")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise SnapshotError(f"{path!r} is not a readable HDF5 file ({exc})") from None
+    with f:
+        if "Header" not in f or "PartType0" not in f:
+            raise SnapshotError(
+                f"{path!r} has no /Header or /PartType0 group: not a SWIFT-layout snapshot")
+        hdr = f["Header"].attrs
+        dim = int(np.ravel(hdr.get("Dimension", [3]))[0])
+        pt = f["PartType0"]
+        names = {v[0]: k for k, v in SNAPSHOT_FIELDS.items()}
+        fields = {}
+        for name, ds in pt.items():
+            key = names.get(name, name)
+            a = ds[...]
+            if name in ("Coordinates", "Velocities"):
+                a = np.ascontiguousarray(a[:, :dim])
+            if name == "IsFixed":
+                a = a.astype(bool)
+            fields[key] = a
+        if "ids" not in fields:
+            raise SnapshotError(f"{path!r} has no /PartType0/ParticleIDs")
+        order = np.argsort(fields["ids"], kind="stable")
+        fields = {k: v[order] for k, v in fields.items()}
+        scene_text = ""
+        if "Parameters" in f and "scene_toml" in f["Parameters"].attrs:
+            scene_text = f["Parameters"].attrs["scene_toml"]
+            if isinstance(scene_text, bytes):
+                scene_text = scene_text.decode()
+        code = f["Code"].attrs.get("Code", "unknown") if "Code" in f else "unknown"
+        version = f["Code"].attrs.get("psph_version", "") if "Code" in f else ""
+        return Snapshot(
+            path=path,
+            time=float(np.ravel(hdr["Time"])[0]),
+            step=int(np.ravel(hdr.get("Step", [0]))[0]),
+            dimension=dim,
+            box_size=np.asarray(hdr["BoxSize"], dtype=float)[:dim],
+            fields=fields,
+            scene_text=scene_text,
+            code=str(code),
+            version=str(version),
+        )

@@ -1,0 +1,221 @@
+"""Smoothing kernels: cubic spline (M4), Gaussian and the GASPHER erf kernel.
+
+One registry, ``KERNELS``, resolved once when a scene is built (STYLE.md: one
+dispatch point per swappable family).  The Numba loops never see a Python
+object: they receive a :class:`KernelSpec`'s integer ``code`` and its numbers
+(``norm``, ``support``) and call :func:`kernel_w` / :func:`kernel_f`, which
+branch on the code.  The branch is the same for every pair of a loop, so it
+costs nothing measurable next to the ``exp``.
+
+Conventions (paper eq. 6-8, DESIGN.md section 3):
+
+* ``q = r / h``; every kernel is evaluated from ``r2 = r**2`` so that the
+  GASPHER 3D kernel and the Gaussian need no square root.
+* :func:`kernel_w` returns W(r, h); :func:`kernel_f` returns (dW/dr) / r, so
+  the gradient is ``grad_i W_ij = kernel_f * (x_i - x_j)``.
+* cubic spline: support 2h, sigma = 2/3, 10/(7 pi), 1/pi (eq. 7).
+* Gaussian: W = exp(-q^2) / (pi^(d/2) h^d) (eq. 6), truncated at l h.
+* GASPHER (eq. 8): W = C_d exp(-q^2) / r^(d-1), truncated at l h; the weight
+  enclosed within r is erf(r/h), so the truncation loses erfc(l).
+  2D: C = 1/(pi^(3/2) h); 3D: C = 1/(2 pi^(3/2) h).  In eq. 8, h is the 1/e
+  radius of exp(-q^2) (its half width at half maximum is 0.83 h, not h as the
+  paper's text says); psph follows the equation.  In 1D the printed form,
+  2/(sqrt(pi) h) exp(-q^2), integrates to 2 over the line: it is offered as
+  ``normalisation = "printed"`` beside the unit-normalised ``"unit"`` (the
+  default, see docs/kernels.md).
+* GASPHER's W and grad W are singular at r = 0 in 2D/3D: every loop excludes
+  the self pair and skips coincident pairs (r = 0) instead of producing inf.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+CUBIC, GAUSSIAN, GASPHER = 0, 1, 2
+
+_SQRT_PI = math.sqrt(math.pi)
+
+
+@dataclass(frozen=True)
+class KernelSpec:
+    """A kernel resolved for one dimension: what the Numba loops receive.
+
+    Attributes
+    ----------
+    name : str
+        Registry key (``cubic``, ``gaussian``, ``gasper``).
+    code : int
+        Integer the Numba dispatch branches on.
+    dim : int
+        Spatial dimension, 1, 2 or 3.
+    norm : float
+        Normalisation factor multiplying the shape (without the h powers).
+    support : float
+        Support radius in units of h (2 for the cubic spline, l otherwise).
+    self_term : bool
+        Whether summation density includes j = i (False for GASPHER).
+    """
+
+    name: str
+    code: int
+    dim: int
+    norm: float
+    support: float
+    self_term: bool
+
+    def radius(self, h: float) -> float:
+        """Interaction cutoff radius for smoothing length h."""
+        return self.support * h
+
+    def w(self, r, h):
+        """Vectorised W(r, h) for plots and tests (numpy, not for loops)."""
+        r = np.asarray(r, dtype=np.float64)
+        return _w_array(self.code, self.dim, r * r, float(h), self.norm, self.support)
+
+    def dwdr(self, r, h):
+        """Vectorised dW/dr for plots and tests."""
+        r = np.asarray(r, dtype=np.float64)
+        return _f_array(self.code, self.dim, r * r, float(h), self.norm, self.support) * r
+
+
+def _cubic_norm(dim: int) -> float:
+    return {1: 2.0 / 3.0, 2: 10.0 / (7.0 * math.pi), 3: 1.0 / math.pi}[dim]
+
+
+def _gaussian_norm(dim: int) -> float:
+    return 1.0 / math.pi ** (dim / 2.0)
+
+
+def _gasper_norm(dim: int, normalisation: str) -> float:
+    if dim == 1:
+        return (2.0 if normalisation == "printed" else 1.0) / _SQRT_PI
+    return {2: 1.0 / math.pi**1.5, 3: 1.0 / (2.0 * math.pi**1.5)}[dim]
+
+
+def _make_cubic(dim, cutoff=None, normalisation="unit", self_term=None):
+    return KernelSpec("cubic", CUBIC, dim, _cubic_norm(dim), 2.0,
+                      True if self_term is None else self_term)
+
+
+def _make_gaussian(dim, cutoff=4.0, normalisation="unit", self_term=None):
+    return KernelSpec("gaussian", GAUSSIAN, dim, _gaussian_norm(dim), float(cutoff),
+                      True if self_term is None else self_term)
+
+
+def _make_gasper(dim, cutoff=4.0, normalisation="unit", self_term=None):
+    if self_term and dim > 1:
+        raise ValueError("the GASPHER kernel is singular at r = 0 in 2D and 3D: "
+                         "its self term cannot be included")
+    return KernelSpec("gasper", GASPHER, dim, _gasper_norm(dim, normalisation), float(cutoff),
+                      False if self_term is None else self_term)
+
+
+#: name -> factory(dim, cutoff, normalisation, self_term) -> KernelSpec
+KERNELS = {
+    "cubic": _make_cubic,
+    "gaussian": _make_gaussian,
+    "gasper": _make_gasper,
+}
+
+
+def get_kernel(name: str, dim: int, cutoff: float = 4.0, normalisation: str = "unit",
+               self_term=None) -> KernelSpec:
+    """Resolve a kernel from the registry.
+
+    Parameters
+    ----------
+    name : str
+        One of ``KERNELS``.
+    dim : int
+        1, 2 or 3.
+    cutoff : float, default 4
+        Truncation radius l in units of h (Gaussian, GASPHER; ignored for cubic).
+    normalisation : {"unit", "printed"}, default "unit"
+        GASPHER 1D only: unit integral or the paper's printed eq. 8 (integral 2).
+    self_term : bool or None
+        Include j = i in summation density; None picks the kernel's default.
+    """
+    if name not in KERNELS:
+        raise ValueError(f"unknown kernel {name!r}; accepted: {', '.join(KERNELS)}")
+    if dim not in (1, 2, 3):
+        raise ValueError(f"dimension must be 1, 2 or 3, got {dim!r}")
+    return KERNELS[name](dim, cutoff, normalisation, self_term)
+
+
+@njit(cache=True, inline="always")
+def kernel_w(code, dim, r2, h, norm, support):
+    """W(r, h) from r^2; zero beyond the support (eq. 6-8)."""
+    q2 = r2 / (h * h)
+    if q2 >= support * support:
+        return 0.0
+    if code == GASPHER:
+        e = math.exp(-q2)
+        if dim == 1:
+            return norm / h * e
+        elif dim == 2:
+            return norm / h * e / math.sqrt(r2)
+        return norm / h * e / r2
+    hd = h
+    if dim == 2:
+        hd = h * h
+    elif dim == 3:
+        hd = h * h * h
+    if code == GAUSSIAN:
+        return norm / hd * math.exp(-q2)
+    q = math.sqrt(q2)
+    if q < 1.0:
+        return norm / hd * (1.0 - 1.5 * q2 + 0.75 * q2 * q)
+    t = 2.0 - q
+    return norm / hd * 0.25 * t * t * t
+
+
+@njit(cache=True, inline="always")
+def kernel_f(code, dim, r2, h, norm, support):
+    """(dW/dr) / r from r^2, so that grad_i W_ij = kernel_f * x_ij."""
+    q2 = r2 / (h * h)
+    if q2 >= support * support:
+        return 0.0
+    if code == GASPHER:
+        e = math.exp(-q2)
+        if dim == 1:
+            return -2.0 * norm / (h * h * h) * e
+        elif dim == 2:
+            # W = C e / r -> dW/dr = -C e (2 r^2/h^2 + 1) / r^2
+            r = math.sqrt(r2)
+            return -norm / h * e * (2.0 * q2 + 1.0) / (r2 * r)
+        # W = C e / r^2 -> dW/dr = -2 C e (q^2 + 1) / r^3
+        return -2.0 * norm / h * e * (q2 + 1.0) / (r2 * r2)
+    hd = h
+    if dim == 2:
+        hd = h * h
+    elif dim == 3:
+        hd = h * h * h
+    if code == GAUSSIAN:
+        return -2.0 * norm / (hd * h * h) * math.exp(-q2)
+    q = math.sqrt(q2)
+    if q < 1.0:
+        # d/dq (1 - 1.5 q^2 + 0.75 q^3) / q = -3 + 2.25 q
+        return norm / (hd * h * h) * (-3.0 + 2.25 * q)
+    t = 2.0 - q
+    if q == 0.0:
+        return 0.0
+    return norm / (hd * h * h) * (-0.75 * t * t / q)
+
+
+@njit(cache=True)
+def _w_array(code, dim, r2, h, norm, support):
+    out = np.empty_like(r2)
+    for i in range(r2.size):
+        out.flat[i] = kernel_w(code, dim, r2.flat[i], h, norm, support)
+    return out
+
+
+@njit(cache=True)
+def _f_array(code, dim, r2, h, norm, support):
+    out = np.empty_like(r2)
+    for i in range(r2.size):
+        out.flat[i] = kernel_f(code, dim, r2.flat[i], h, norm, support)
+    return out

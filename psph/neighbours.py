@@ -1,0 +1,142 @@
+"""Neighbour search on a global cell grid.
+
+The grid is anchored at the origin with a fixed cell size, so every rank
+computes the same integer cell coordinates for the same point; a rank only
+allocates the block of cells its particles (owned and ghosts) occupy.
+Particles are sorted by (cell, id): a particle's sums then run over its
+neighbour cells in a fixed offset order and, within a cell, in id order,
+whatever the decomposition (DESIGN.md section 4) -- the basis of results
+that agree to the last bit on any rank count.
+
+``cells_per_cutoff`` k > 1 makes cells of size cutoff/k, so fewer candidates
+lie outside the cutoff sphere (27 cells of size l h hold 6.4 times the
+sphere's volume, 125 of size l h / 2 only 3.7 times after pruning corners).
+"""
+from __future__ import annotations
+
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@dataclass
+class CellGrid:
+    """Particles sorted by (cell, id) and the start of each cell's run.
+
+    Attributes
+    ----------
+    order : int64 array
+        Sorted position -> index in the unsorted input.
+    cell_start : int64 array
+        cell_start[c] .. cell_start[c+1] are the sorted rows in cell c.
+    cell_coord : (n, 3) int64 array
+        Each sorted particle's cell coordinates relative to ``lo``.
+    dims : (3,) int64 array
+        Cells per axis in this rank's block.
+    lo : (3,) int64 array
+        Global cell coordinates of the block's first cell.
+    offsets : (m, 3) int64 array
+        Neighbour-cell offsets that can hold a particle within the cutoff.
+    cell_size : float
+    cutoff : float
+    """
+
+    order: np.ndarray
+    cell_start: np.ndarray
+    cell_coord: np.ndarray
+    dims: np.ndarray
+    lo: np.ndarray
+    offsets: np.ndarray
+    cell_size: float
+    cutoff: float
+
+
+def neighbour_offsets(dim: int, k: int) -> np.ndarray:
+    """Cell offsets (dz, dy, dx order) whose nearest points lie within k cells."""
+    rng = range(-k, k + 1)
+    out = []
+    for oz in (rng if dim >= 3 else [0]):
+        for oy in (rng if dim >= 2 else [0]):
+            for ox in rng:
+                gap = sum(max(abs(o) - 1, 0) ** 2 for o in (ox, oy, oz))
+                if gap < k * k:
+                    out.append((ox, oy, oz))
+    return np.array(out, dtype=np.int64).reshape(-1, 3)
+
+
+def build_cell_grid(position: np.ndarray, ids: np.ndarray, cutoff: float, dim: int,
+                    cells_per_cutoff: int = 1) -> CellGrid:
+    """Sort points into the global grid of cells of size cutoff / cells_per_cutoff.
+
+    Parameters
+    ----------
+    position : (n, 3) float array
+    ids : (n,) int array
+        Global particle ids (the tie-break inside a cell).
+    cutoff : float
+        Interaction radius.
+    dim : int
+        Axes beyond ``dim`` are ignored (one cell layer).
+    cells_per_cutoff : int, default 1
+    """
+    if not cutoff > 0:
+        raise ValueError(f"cutoff must be positive, got {cutoff}")
+    k = int(cells_per_cutoff)
+    cell_size = cutoff / k
+    n = position.shape[0]
+    coord = np.zeros((n, 3), dtype=np.int64)
+    if n:
+        coord[:, :dim] = np.floor(position[:, :dim] / cell_size).astype(np.int64)
+    lo = coord.min(axis=0) if n else np.zeros(3, np.int64)
+    dims = (coord.max(axis=0) - lo + 1) if n else np.ones(3, np.int64)
+    rel = coord - lo
+    lin = (rel[:, 2] * dims[1] + rel[:, 1]) * dims[0] + rel[:, 0]
+    order = np.lexsort((ids, lin)).astype(np.int64)
+    ncell = int(np.prod(dims))
+    counts = np.bincount(lin, minlength=ncell) if n else np.zeros(ncell, np.int64)
+    cell_start = np.zeros(ncell + 1, dtype=np.int64)
+    np.cumsum(counts, out=cell_start[1:])
+    return CellGrid(order, cell_start, np.ascontiguousarray(rel[order]), dims.astype(np.int64),
+                    lo.astype(np.int64), neighbour_offsets(dim, k), cell_size, float(cutoff))
+
+
+@njit(cache=True)
+def neighbour_counts(targets, pos, cell_coord, cell_start, dims, offsets, cutoff):
+    """Number of particles within ``cutoff`` of each target (self excluded)."""
+    out = np.zeros(targets.size, dtype=np.int64)
+    c2 = cutoff * cutoff
+    for t in range(targets.size):
+        i = targets[t]
+        cnt = 0
+        for o in range(offsets.shape[0]):
+            cx = cell_coord[i, 0] + offsets[o, 0]
+            cy = cell_coord[i, 1] + offsets[o, 1]
+            cz = cell_coord[i, 2] + offsets[o, 2]
+            if cx < 0 or cy < 0 or cz < 0 or cx >= dims[0] or cy >= dims[1] or cz >= dims[2]:
+                continue
+            c = (cz * dims[1] + cy) * dims[0] + cx
+            for j in range(cell_start[c], cell_start[c + 1]):
+                dx = pos[i, 0] - pos[j, 0]
+                dy = pos[i, 1] - pos[j, 1]
+                dz = pos[i, 2] - pos[j, 2]
+                r2 = dx * dx + dy * dy + dz * dz
+                if r2 < c2 and j != i:
+                    cnt += 1
+        out[t] = cnt
+    return out
+
+
+def knn_smoothing_length(position: np.ndarray, dim: int, n_neighbours: int) -> np.ndarray:
+    """Distance to the n-th nearest neighbour of every point (scipy cKDTree).
+
+    Used to pick or check h from a neighbour number (e.g. ASPH, scene checks).
+    """
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(position[:, :dim])
+    d, _ = tree.query(position[:, :dim], k=n_neighbours + 1)
+    return d[:, -1]
+
+

@@ -1,0 +1,112 @@
+"""Structure-of-arrays particle store.
+
+Each field is one contiguous numpy array; vectors are always stored with
+three components (unused ones zero in 1D/2D) so the Numba loops have one
+memory layout for every dimension.  Only the fields a scene needs exist
+("model only what a scene requires"): a field is created by :meth:`add_field`
+when the physics list asks for it.  Rows ``[0, n)`` are the particles this
+rank owns; capacity beyond ``n`` lets injection grow the set without a copy
+per new particle.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: field name -> (dtype, components)
+FIELD_TYPES = {
+    "position": (np.float64, 3),
+    "velocity": (np.float64, 3),
+    "acceleration": (np.float64, 3),
+    "mass": (np.float64, 1),
+    "internal_energy": (np.float64, 1),
+    "du_dt": (np.float64, 1),
+    "smoothing_length": (np.float64, 1),
+    "density": (np.float64, 1),
+    "pressure": (np.float64, 1),
+    "sound_speed": (np.float64, 1),
+    "signal_speed": (np.float64, 1),
+    "neighbours": (np.int64, 1),
+    "ids": (np.int64, 1),
+    "fixed": (np.bool_, 1),
+}
+
+#: fields every run has
+BASE_FIELDS = ("position", "velocity", "acceleration", "mass", "internal_energy", "du_dt",
+               "smoothing_length", "density", "pressure", "sound_speed", "signal_speed",
+               "neighbours", "ids", "fixed")
+
+
+class ParticleStore:
+    """The particles one rank owns, one numpy array per field.
+
+    Parameters
+    ----------
+    n : int
+        Number of particles.
+    fields : iterable of str
+        Field names (keys of ``FIELD_TYPES``); defaults to ``BASE_FIELDS``.
+    capacity : int, optional
+        Rows to allocate (>= n); defaults to n.
+    """
+
+    def __init__(self, n: int, fields=BASE_FIELDS, capacity: int | None = None):
+        self.n = int(n)
+        self._capacity = max(int(capacity or n), self.n)
+        self._data: dict[str, np.ndarray] = {}
+        for name in fields:
+            self.add_field(name)
+
+    def add_field(self, name: str) -> None:
+        """Create a zero-filled field (no-op if it exists)."""
+        if name in self._data:
+            return
+        if name not in FIELD_TYPES:
+            raise KeyError(f"unknown particle field {name!r}")
+        dtype, ncomp = FIELD_TYPES[name]
+        shape = (self._capacity, ncomp) if ncomp > 1 else (self._capacity,)
+        self._data[name] = np.zeros(shape, dtype=dtype)
+
+    def has(self, name: str) -> bool:
+        return name in self._data
+
+    @property
+    def field_names(self):
+        return tuple(self._data)
+
+    def active(self, name: str) -> np.ndarray:
+        """View of the owned rows of a field."""
+        return self._data[name][: self.n]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.active(name)
+
+    def __setitem__(self, name: str, value) -> None:
+        self.active(name)[...] = value
+
+    def resize(self, n: int) -> None:
+        """Set the particle count, growing capacity geometrically when needed."""
+        if n > self._capacity:
+            cap = max(n, int(self._capacity * 1.5) + 16)
+            for name, a in self._data.items():
+                new = np.zeros((cap,) + a.shape[1:], dtype=a.dtype)
+                new[: self.n] = a[: self.n]
+                self._data[name] = new
+            self._capacity = cap
+        self.n = int(n)
+
+    def replace(self, arrays: dict) -> None:
+        """Replace the owned set by new arrays (e.g. after migration)."""
+        n = len(next(iter(arrays.values()))) if arrays else 0
+        self.n = 0
+        self.resize(n)
+        for name, a in arrays.items():
+            self._data[name][:n] = a
+
+    def take(self, index) -> dict:
+        """Copies of every field's rows ``index`` (for sends and reordering)."""
+        return {name: a[: self.n][index] for name, a in self._data.items()}
+
+    def reorder(self, order) -> None:
+        """Permute the owned rows (e.g. to sort by id or by cell)."""
+        for name, a in self._data.items():
+            a[: self.n] = a[: self.n][order]

@@ -1,0 +1,1 @@
+"""Physics terms, one module per term (DESIGN.md section 1)."""

@@ -1,0 +1,319 @@
+"""Scene files: TOML -> validated, frozen configuration (DESIGN.md section 6).
+
+A scene has the sections ``[scene]``, ``[kernel]``, ``[eos]``, ``[physics]``,
+``[time]``, ``[boundaries]``, ``[setup]``, ``[parallel]`` and optional named
+presets ``[presets.NAME.SECTION]`` (overrides applied by ``--preset NAME``).
+Every key is declared once in ``SCHEMA`` (type, default, accepted values);
+the setup's own keys come from its module in ``psph.setups``.  Unknown keys,
+wrong types and impossible values raise :class:`SceneError` with a message
+that names the key, the value and what is accepted.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import tomllib
+from dataclasses import dataclass
+
+
+import tomli_w
+
+from psph.kernels import KERNELS
+from psph.physics.hydro import AV_FORMS
+
+REQUIRED = object()
+
+
+class SceneError(ValueError):
+    """A scene that cannot be run; the message says what to change."""
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scene key: its type, default, and accepted values."""
+
+    type: type | tuple
+    default: object = REQUIRED
+    check: object = None          # callable(value) -> error text or None
+    choices: tuple | None = None
+    doc: str = ""
+
+
+def positive(v):
+    return None if v > 0 else "must be > 0"
+
+
+def non_negative(v):
+    return None if v >= 0 else "must be >= 0"
+
+
+def in_range(lo, hi, lo_open=False):
+    def check(v):
+        ok = (v > lo if lo_open else v >= lo) and v <= hi
+        return None if ok else f"must be in {'(' if lo_open else '['}{lo}, {hi}]"
+    return check
+
+
+NUMBER = (int, float)
+
+SCHEMA = {
+    "scene": {
+        "name": Key(str, doc="run name; output goes to runs/<name>/ by default"),
+        "dimension": Key(int, choices=(1, 2, 3)),
+        "end_time": Key(NUMBER, check=positive, doc="simulated end time (code units)"),
+        "description": Key(str, ""),
+        "snapshot_interval": Key(NUMBER, 0.0, non_negative,
+                                 doc="simulated time between snapshots; 0: first and last only"),
+        "statistics_every": Key(int, 10, positive, doc="steps between statistics lines"),
+    },
+    "kernel": {
+        "type": Key(str, "gasper", choices=tuple(KERNELS)),
+        "h": Key(NUMBER, check=positive, doc="smoothing length (constant for SPH and GASPHER)"),
+        "cutoff": Key(NUMBER, 4.0, in_range(1.0, 20.0, lo_open=True),
+                      doc="truncation radius l in units of h (Gaussian, GASPHER)"),
+        "normalisation": Key(str, "unit", choices=("unit", "printed"),
+                             doc="GASPHER 1D: unit integral, or eq. 8 as printed (integral 2)"),
+        "self_term": Key(str, "auto", choices=("auto", "include", "exclude"),
+                         doc="summation density self term; auto: excluded for GASPHER only"),
+        "cells_per_cutoff": Key(int, 1, in_range(1, 4), doc="neighbour-grid cells per cutoff"),
+    },
+    "eos": {
+        "type": Key(str, "ideal", choices=("ideal", "isothermal")),
+        "gamma": Key(NUMBER, 5.0 / 3.0, in_range(1.0, 10.0, lo_open=True)),
+        "sound_speed": Key(NUMBER, 1.0, positive, doc="isothermal sound speed"),
+    },
+    "physics": {
+        "pressure": Key(bool, True, doc="pressure force on/off (off: AV only, ring test)"),
+        "artificial_viscosity": Key(str, "monaghan", choices=tuple(AV_FORMS)),
+        "alpha": Key(NUMBER, 1.0, non_negative),
+        "beta": Key(NUMBER, 2.0, non_negative),
+        "xi": Key(NUMBER, 0.1, positive, doc="softening of mu_ij in units of h"),
+    },
+    "time": {
+        "courant": Key(NUMBER, 0.3, in_range(0.0, 1.0, lo_open=True)),
+        "force": Key(NUMBER, 0.25, in_range(0.0, 1.0, lo_open=True)),
+        "dt_max": Key(NUMBER, math.inf, positive),
+    },
+    "boundaries": {
+        "periodic": Key(list, [], doc='periodic axes, e.g. ["x", "y"]'),
+    },
+    "parallel": {
+        "rebalance_threshold": Key(NUMBER, 1.1, in_range(1.0, 100.0, lo_open=True)),
+    },
+}
+
+SECTIONS = tuple(SCHEMA) + ("setup",)
+
+
+
+
+class FrozenSection:
+    """Read-only attribute and item access to one validated section."""
+
+    __slots__ = ("_d",)
+
+    def __init__(self, d: dict):
+        object.__setattr__(self, "_d", dict(d))
+
+    def __getattr__(self, k):
+        try:
+            return self._d[k]
+        except KeyError:
+            raise AttributeError(k) from None
+
+    def __getitem__(self, k):
+        return self._d[k]
+
+    def __setattr__(self, k, v):
+        raise AttributeError("scene sections are frozen")
+
+    def get(self, k, default=None):
+        return self._d.get(k, default)
+
+    def to_dict(self):
+        return copy.deepcopy(self._d)
+
+    def __repr__(self):
+        return f"FrozenSection({self._d!r})"
+
+
+class Scene:
+    """A validated scene: ``scene.kernel.h``, ``scene.setup.kind``, ..."""
+
+    def __init__(self, data: dict, source: str = "<scene>"):
+        object.__setattr__(self, "_data", data)
+        object.__setattr__(self, "source", source)
+        for s in SECTIONS:
+            object.__setattr__(self, s, FrozenSection(data[s]))
+
+    def __setattr__(self, k, v):
+        raise AttributeError("a Scene is frozen; build a new one with overrides")
+
+    @property
+    def name(self) -> str:
+        return self._data["scene"]["name"]
+
+    @property
+    def dim(self) -> int:
+        return self._data["scene"]["dimension"]
+
+    def to_dict(self) -> dict:
+        return copy.deepcopy(self._data)
+
+    def to_toml(self) -> str:
+        d = self.to_dict()
+        if d["time"]["dt_max"] == math.inf:
+            d["time"]["dt_max"] = 1e300  # TOML has inf, tomli_w writes it; keep it portable
+        return tomli_w.dumps(d)
+
+
+def _type_name(t):
+    if isinstance(t, tuple):
+        return "a number"
+    return {str: "a string", int: "an integer", bool: "true or false", list: "a list",
+            float: "a number"}.get(t, t.__name__)
+
+
+def _validate_value(where: str, key: str, spec: Key, value):
+    t = spec.type
+    ok = isinstance(value, t) and not (isinstance(value, bool) and t in (int, NUMBER))
+    if t is bool:
+        ok = isinstance(value, bool)
+    if not ok:
+        raise SceneError(f"{where} {key} = {value!r} ({type(value).__name__}): expected {_type_name(t)}")
+    if t == NUMBER:
+        value = float(value)
+    if spec.choices is not None and value not in spec.choices:
+        raise SceneError(f"{where} {key} = {value!r}: accepted values are "
+                         + ", ".join(repr(c) for c in spec.choices))
+    if spec.check is not None:
+        msg = spec.check(value)
+        if msg:
+            raise SceneError(f"{where} {key} = {value!r}: {msg}")
+    return value
+
+
+def validate_section(where: str, raw: dict, schema: dict) -> dict:
+    """Check one table against its schema; fill defaults. Raises SceneError."""
+    if not isinstance(raw, dict):
+        raise SceneError(f"{where} must be a table, got {raw!r}")
+    unknown = sorted(set(raw) - set(schema))
+    if unknown:
+        raise SceneError(f"{where} unknown key {unknown[0]!r}; accepted keys: {', '.join(schema)}")
+    out = {}
+    for key, spec in schema.items():
+        if key in raw:
+            out[key] = _validate_value(where, key, spec, raw[key])
+        elif spec.default is REQUIRED:
+            raise SceneError(f"{where} missing required key {key!r} ({spec.doc or _type_name(spec.type)})")
+        else:
+            out[key] = copy.deepcopy(spec.default)
+    return out
+
+
+def deep_merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def parse_assignment(text: str) -> dict:
+    """``section.key=value`` -> nested override dict (value parsed as TOML, else a string)."""
+    if "=" not in text:
+        raise SceneError(f"--set {text!r}: expected section.key=value, e.g. kernel.type=cubic")
+    path, value = text.split("=", 1)
+    parts = [p.strip() for p in path.strip().split(".")]
+    if len(parts) < 2 or not all(parts):
+        raise SceneError(f"--set {text!r}: expected section.key=value, e.g. kernel.h=0.05")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value.strip()
+    d = parsed
+    for p in reversed(parts):
+        d = {p: d}
+    return d
+
+
+def validate(raw: dict, source: str = "<scene>") -> Scene:
+    """Validate a raw scene dict (presets already applied) into a Scene."""
+    from psph.setups import SETUPS
+
+    unknown = sorted(set(raw) - set(SECTIONS) - {"presets"})
+    if unknown:
+        raise SceneError(f"{source}: unknown section [{unknown[0]}]; accepted: "
+                         + ", ".join(f"[{s}]" for s in SECTIONS + ("presets",)))
+    data = {}
+    for sec, schema in SCHEMA.items():
+        data[sec] = validate_section(f"{source}: [{sec}]", raw.get(sec, {}), schema)
+    setup = raw.get("setup")
+    if not isinstance(setup, dict) or "kind" not in setup:
+        raise SceneError(f"{source}: [setup] needs kind = one of {', '.join(map(repr, SETUPS))}")
+    kind = setup["kind"]
+    if kind not in SETUPS:
+        raise SceneError(f"{source}: [setup] kind = {kind!r}: accepted values are "
+                         + ", ".join(map(repr, SETUPS)))
+    module = SETUPS[kind]
+    schema = {"kind": Key(str)} | module.SCHEMA
+    data["setup"] = validate_section(f"{source}: [setup] (kind {kind!r})", setup, schema)
+    _cross_checks(data, source)
+    if hasattr(module, "check"):
+        msg = module.check(data)
+        if msg:
+            raise SceneError(f"{source}: [setup] {msg}")
+    return Scene(data, source)
+
+
+def _cross_checks(d: dict, source: str) -> None:
+    dim = d["scene"]["dimension"]
+    axes = ("x", "y", "z")[:dim]
+    for a in d["boundaries"]["periodic"]:
+        if a not in axes:
+            raise SceneError(f"{source}: [boundaries] periodic = {d['boundaries']['periodic']!r}: "
+                             f"entries must be axis names among {list(axes)} for a {dim}D scene")
+    if d["kernel"]["type"] == "gasper" and d["kernel"]["self_term"] == "include" and dim > 1:
+        raise SceneError(f"{source}: [kernel] self_term = 'include': the GASPHER kernel is "
+                         "singular at r = 0 in 2D/3D; use 'auto' or 'exclude'")
+
+
+def load_scene(path, preset: str | None = None, overrides=()) -> Scene:
+    """Read, apply a preset and ``--set`` overrides, validate.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The TOML scene file.
+    preset : str, optional
+        Name of a ``[presets.NAME]`` table to apply.
+    overrides : iterable of str
+        ``section.key=value`` assignments, applied after the preset.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise SceneError(f"scene file {path!r} not found (give the path to a .toml scene, "
+                         "e.g. jobs/sod_a.toml)")
+    try:
+        with open(path, "rb") as f:
+            raw = tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: not valid TOML ({exc})") from None
+    return resolve(raw, path, preset, overrides)
+
+
+def resolve(raw: dict, source: str = "<scene>", preset=None, overrides=()) -> Scene:
+    """Apply a preset and overrides to a raw scene dict and validate it."""
+    presets = raw.get("presets", {})
+    if preset is not None:
+        if preset not in presets:
+            names = ", ".join(presets) or "none defined"
+            raise SceneError(f"{source}: no preset {preset!r} (presets: {names})")
+        raw = deep_merge(raw, presets[preset])
+    for text in overrides:
+        raw = deep_merge(raw, parse_assignment(text))
+    raw = {k: v for k, v in raw.items() if k != "presets"}
+    return validate(raw, source)

@@ -1,0 +1,56 @@
+"""Uniform gas on a (optionally jittered) cubic lattice in a box, at rest.
+
+Used for density checks, periodic tests and benchmarks.  With ``jitter`` > 0
+each particle moves by a uniform random offset of up to ``jitter`` spacings
+per axis (seeded, so every rank builds the same set).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from psph.scene import NUMBER, Key, in_range, non_negative, positive
+
+SCHEMA = {
+    "n_per_axis": Key(int, check=positive),
+    "length": Key(NUMBER, 1.0, positive, doc="box side"),
+    "rho": Key(NUMBER, 1.0, positive),
+    "u": Key(NUMBER, 1.0, positive),
+    "jitter": Key(NUMBER, 0.0, in_range(0.0, 0.5), doc="random offset in lattice spacings"),
+    "seed": Key(int, 1, non_negative),
+    "velocity": Key(list, [0.0, 0.0, 0.0], doc="uniform bulk velocity"),
+}
+
+
+def build(scene):
+    from psph.setups import InitialConditions
+
+    s = scene.setup
+    dim = scene.dim
+    k = s.n_per_axis
+    dx = s.length / k
+    axes = [(np.arange(k) + 0.5) * dx] * dim
+    grid = np.meshgrid(*axes, indexing="ij")
+    n = k**dim
+    pos = np.zeros((n, 3))
+    for a in range(dim):
+        pos[:, a] = grid[a].ravel()
+    if s.jitter:
+        rng = np.random.default_rng(s.seed)
+        pos[:, :dim] += rng.uniform(-s.jitter, s.jitter, (n, dim)) * dx
+        pos[:, :dim] %= s.length
+    vel = np.zeros((n, 3))
+    vel[:, : len(s.velocity)] = np.asarray(s.velocity, dtype=float)[:3]
+    vel[:, dim:] = 0.0
+    arrays = {
+        "position": pos,
+        "velocity": vel,
+        "mass": np.full(n, s.rho * dx**dim),
+        "internal_energy": np.full(n, float(s.u)),
+        "smoothing_length": np.full(n, scene.kernel.h),
+        "ids": np.arange(n, dtype=np.int64),
+        "fixed": np.zeros(n, dtype=bool),
+    }
+    lo = np.zeros(3)
+    hi = np.zeros(3)
+    hi[:dim] = s.length
+    return InitialConditions(arrays, lo, hi)

@@ -1,0 +1,68 @@
+"""1D shock tube (paper section B1/B2): two gas states at rest, walls of fixed particles.
+
+Particles are equally spaced on [x_min, x_max]; the density jump is carried by
+the masses (m = rho dx on each side), as in the paper.  The first and last
+``n_fixed`` particles are walls: they keep their positions and velocities.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from psph.scene import NUMBER, Key, non_negative, positive
+
+SCHEMA = {
+    "x_min": Key(NUMBER, 0.0),
+    "x_max": Key(NUMBER, 100.0),
+    "n_particles": Key(int, 2001, positive),
+    "x_interface": Key(NUMBER, 50.0),
+    "rho_left": Key(NUMBER, check=positive),
+    "rho_right": Key(NUMBER, check=positive),
+    "u_left": Key(NUMBER, check=positive, doc="specific internal energy, left"),
+    "u_right": Key(NUMBER, check=positive, doc="specific internal energy, right"),
+    "n_fixed": Key(int, 5, non_negative, doc="fixed wall particles at each end"),
+}
+
+
+def check(d: dict):
+    s = d["setup"]
+    if d["scene"]["dimension"] != 1:
+        return (f"kind 'shock_tube' is one-dimensional: set [scene] dimension = 1 "
+                f"(got {d['scene']['dimension']})")
+    if not s["x_min"] < s["x_interface"] < s["x_max"]:
+        return (f"x_interface = {s['x_interface']} must lie inside (x_min, x_max) = "
+                f"({s['x_min']}, {s['x_max']})")
+    if s["n_particles"] < 2 * s["n_fixed"] + 4:
+        return f"n_particles = {s['n_particles']} leaves fewer than 4 moving particles"
+    return None
+
+
+def spacing(setup) -> float:
+    return (setup.x_max - setup.x_min) / (setup.n_particles - 1)
+
+
+def build(scene):
+    from psph.setups import InitialConditions
+
+    s = scene.setup
+    n = s.n_particles
+    dx = spacing(s)
+    x = s.x_min + dx * np.arange(n, dtype=np.float64)
+    left = x < s.x_interface
+    pos = np.zeros((n, 3))
+    pos[:, 0] = x
+    fixed = np.zeros(n, dtype=bool)
+    if s.n_fixed:
+        fixed[: s.n_fixed] = True
+        fixed[-s.n_fixed:] = True
+    arrays = {
+        "position": pos,
+        "velocity": np.zeros((n, 3)),
+        "mass": np.where(left, s.rho_left, s.rho_right) * dx,
+        "internal_energy": np.where(left, s.u_left, s.u_right).astype(np.float64),
+        "smoothing_length": np.full(n, scene.kernel.h),
+        "ids": np.arange(n, dtype=np.int64),
+        "fixed": fixed,
+    }
+    lo = np.array([s.x_min, 0.0, 0.0])
+    hi = np.array([s.x_max, 0.0, 0.0])
+    return InitialConditions(arrays, lo, hi)

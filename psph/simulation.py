@@ -1,0 +1,216 @@
+"""The step loop (DESIGN.md section 2): kick, drift, ghosts, density, forces, kick.
+
+:class:`Simulation` owns the particle store, the clock and the resolved
+physics; a *domain* (:class:`psph.domain.SerialDomain` or the MPI domain in
+:mod:`psph.decomposition`) owns everything that crosses a boundary.  Output
+handlers (snapshots, statistics, checkpoints) are asked "are you due?" after
+each step.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from psph import integrate
+from psph.kernels import get_kernel
+from psph.neighbours import build_cell_grid
+from psph.particles import BASE_FIELDS, ParticleStore
+from psph.physics.density import density_sum
+from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
+from psph.physics.hydro import AV_FORMS, NO_VISCOSITY, hydro_forces
+from psph.setups import build_initial_conditions
+
+
+class SimulationError(RuntimeError):
+    """The run cannot continue (e.g. a negative internal energy); the message says why."""
+
+
+@dataclass
+class Physics:
+    """The numbers the loops need, resolved once from the scene."""
+
+    kernel: object
+    eos: int
+    gamma: float
+    sound_speed: float
+    pressure: bool
+    av: int
+    alpha: float
+    beta: float
+    xi: float
+    courant: float
+    force: float
+    dt_max: float
+    cells_per_cutoff: int
+
+    @classmethod
+    def from_scene(cls, scene):
+        k = scene.kernel
+        self_term = {"auto": None, "include": True, "exclude": False}[k.self_term]
+        kernel = get_kernel(k.type, scene.dim, k.cutoff, k.normalisation, self_term)
+        return cls(
+            kernel=kernel,
+            eos=IDEAL if scene.eos.type == "ideal" else ISOTHERMAL,
+            gamma=scene.eos.gamma,
+            sound_speed=scene.eos.sound_speed,
+            pressure=scene.physics.pressure,
+            av=AV_FORMS[scene.physics.artificial_viscosity],
+            alpha=scene.physics.alpha,
+            beta=scene.physics.beta,
+            xi=scene.physics.xi,
+            courant=scene.time.courant,
+            force=scene.time.force,
+            dt_max=scene.time.dt_max,
+            cells_per_cutoff=k.cells_per_cutoff,
+        )
+
+
+class Simulation:
+    """A run: particles, clock, physics and a domain.
+
+    Parameters
+    ----------
+    scene : psph.scene.Scene
+    domain : object, optional
+        Defaults to a :class:`SerialDomain` over the setup's box.
+    store : ParticleStore, optional
+        Start from these particles instead of the scene's setup (resume).
+    """
+
+    def __init__(self, scene, domain=None, store=None, time=0.0, step=0, dt=None):
+        self.scene = scene
+        self.dim = scene.dim
+        self.physics = Physics.from_scene(scene)
+        self.time = float(time)
+        self.step_count = int(step)
+        self.wall_impulse = np.zeros(3)
+        if store is None:
+            ic = build_initial_conditions(scene)
+            self.box_lo, self.box_hi = ic.box_lo, ic.box_hi
+            if domain is None:
+                from psph.domain import SerialDomain
+                periodic = [a in scene.boundaries.periodic for a in ("x", "y", "z")]
+                domain = SerialDomain(ic.box_lo, ic.box_hi, periodic, self.dim)
+            store = domain.scatter_initial(ic) if hasattr(domain, "scatter_initial") else \
+                _store_from_arrays(ic.arrays)
+        self.domain = domain
+        self.store = store
+        self.cutoff = self.physics.kernel.radius(float(np.max(store["smoothing_length"]))
+                                                 if store.n else scene.kernel.h)
+        self.cutoff = self.domain.max(self.cutoff)
+        self.compute_forces()
+        self.dt = float(dt) if dt is not None else self.next_dt()
+
+    # -- the physics of one force evaluation ------------------------------
+    def compute_forces(self, velocity=None, internal_energy=None):
+        """Density, equation of state and forces at the current positions.
+
+        ``velocity`` and ``internal_energy`` are the predicted values at the
+        end of the step (KDK); they default to the stored ones.
+        """
+        s = self.store
+        ph = self.physics
+        k = ph.kernel
+        vel = s["velocity"] if velocity is None else velocity
+        u = s["internal_energy"] if internal_energy is None else internal_energy
+        owned = {"position": s["position"], "velocity": vel, "mass": s["mass"],
+                 "smoothing_length": s["smoothing_length"], "ids": s["ids"]}
+        ghosts = self.domain.ghost_import(owned, self.cutoff)
+        ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned}
+        grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
+                               ph.cells_per_cutoff)
+        srt = {key: np.ascontiguousarray(v[grid.order]) for key, v in ext.items()}
+        inv = np.empty_like(grid.order)
+        inv[grid.order] = np.arange(grid.order.size)
+        where = inv[: s.n]
+        perm = np.argsort(where, kind="stable")
+        targets = where[perm]
+
+        rho, nngb = density_sum(targets, srt["position"], srt["mass"], srt["smoothing_length"],
+                                grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
+                                k.code, k.dim, k.norm, k.support, k.self_term)
+        s["density"][perm] = rho
+        s["neighbours"][perm] = nngb
+        bad = ~(s["density"] > 0.0)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise SimulationError(
+                f"particle id {s['ids'][i]} at {s['position'][i, :self.dim]} has no neighbour "
+                f"within the cutoff {self.cutoff:g} (density {s['density'][i]:g}); "
+                "increase kernel.h or kernel.cutoff")
+        pressure_and_sound_speed(ph.eos, ph.gamma, ph.sound_speed, s["density"], u,
+                                 s["pressure"], s["sound_speed"])
+        pres = s["pressure"] if ph.pressure else np.zeros(s.n)
+        second = self.domain.ghost_update({"density": s["density"], "pressure": pres,
+                                           "sound_speed": s["sound_speed"]})
+        rho_s = np.concatenate((s["density"], second["density"]))[grid.order]
+        p_s = np.concatenate((pres, second["pressure"]))[grid.order]
+        c_s = np.concatenate((s["sound_speed"], second["sound_speed"]))[grid.order]
+        acc, dudt, vsig = hydro_forces(
+            targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
+            rho_s, p_s, c_s, grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
+            k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta, ph.xi)
+        s["acceleration"][perm] = acc
+        s["du_dt"][perm] = dudt if ph.eos == IDEAL else 0.0
+        s["signal_speed"][perm] = vsig
+
+    def next_dt(self) -> float:
+        """Global time step: min(C_cour h / v_sig, C_force sqrt(h / |a|), dt_max)."""
+        s = self.store
+        ph = self.physics
+        dt = ph.dt_max
+        if s.n:
+            h = s["smoothing_length"]
+            move = ~s["fixed"]
+            vs = s["signal_speed"]
+            with np.errstate(divide="ignore"):
+                dt = min(dt, float(np.min(ph.courant * h / vs)) if (vs > 0).any() else dt)
+                amag = np.sqrt(np.sum(s["acceleration"] ** 2, axis=1))[move]
+                if amag.size and amag.max() > 0:
+                    dt = min(dt, float(np.min(ph.force * np.sqrt(h[move] / amag))))
+        dt = self.domain.min(dt)
+        if not math.isfinite(dt) or dt <= 0:
+            raise SimulationError(f"time step {dt} at t = {self.time}: nothing limits it "
+                                  "(no sound speed and no force); set [time] dt_max")
+        return dt
+
+    def step(self, dt_limit: float | None = None) -> float:
+        """Advance one kick-drift-kick step; returns the dt taken."""
+        dt = self.dt if dt_limit is None else min(self.dt, dt_limit)
+        integrate.kdk_step(self, dt)
+        self.time += dt
+        self.step_count += 1
+        self.dt = self.next_dt()
+        return dt
+
+    # -- diagnostics --------------------------------------------------------
+    def totals(self) -> dict:
+        """Global mass, energies and momenta (MPI reductions in the domain)."""
+        s = self.store
+        m = s["mass"]
+        v = s["velocity"]
+        local = np.array([
+            s.n, m.sum(),
+            0.5 * np.sum(m * np.sum(v * v, axis=1)),
+            np.sum(m * s["internal_energy"]),
+            *np.sum(m[:, None] * v, axis=0),
+            *np.sum(m[:, None] * np.abs(v), axis=0),
+        ])
+        g = self.domain.sum(local)
+        out = {"n": int(g[0]), "mass": g[1], "kinetic": g[2], "thermal": g[3],
+               "potential": 0.0}
+        out["total"] = out["kinetic"] + out["thermal"] + out["potential"]
+        out["momentum"] = g[4:7] + self.wall_impulse
+        out["momentum_gas"] = g[4:7]
+        out["momentum_scale"] = g[7:10]
+        return out
+
+
+def _store_from_arrays(arrays: dict) -> ParticleStore:
+    n = len(arrays["ids"])
+    store = ParticleStore(n, BASE_FIELDS)
+    for k, v in arrays.items():
+        store[k] = v
+    return store
