@@ -1,4 +1,4 @@
-"""Command line: ``psph run | compare | info | bench``.
+"""Command line: ``psph run | resume | compare | info | bench``.
 
 Errors the user can fix (a bad scene, a missing file, an unwritable output
 directory) print one line, ``psph: error: ...``, and exit with status 2.
@@ -33,13 +33,24 @@ def _parser() -> argparse.ArgumentParser:
                    help="replace the snapshots of an earlier run in the output directory")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    rs = sub.add_parser("resume", help="continue a run from its newest valid checkpoint",
+                        description="Continue a run bit for bit, on any rank count.")
+    rs.add_argument("target", help="run directory (newest valid checkpoint under "
+                    "RUN_DIR/checkpoints/) or a checkpoint file")
+    rs.add_argument("--steps", type=int, help="stop when the step counter reaches N "
+                    "(the same N as a straight run)")
+    rs.add_argument("--end-time", type=float,
+                    help="override the end time (default: that of the run being resumed)")
+    rs.add_argument("--out", help="output directory (default: the checkpoint's run directory)")
+    rs.add_argument("--quiet", action="store_true", help="no progress bar")
+
     c = sub.add_parser("compare", help="compare a 1D shock-tube snapshot with the exact solution")
     c.add_argument("snapshot")
     c.add_argument("--out", help="PNG path (default: next to the snapshot)")
     c.add_argument("--window", nargs=2, type=float, metavar=("A", "B"),
                    help="x range of the error norms (default: around the waves)")
 
-    i = sub.add_parser("info", help="summarise a snapshot")
+    i = sub.add_parser("info", help="summarise a snapshot or a checkpoint")
     i.add_argument("file")
 
     b = sub.add_parser("bench", help="pair-interaction throughput of the density and force loops")
@@ -50,6 +61,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    from psph.io.checkpoint import CheckpointError
     from psph.io.snapshot import SnapshotError
     from psph.run import OutputError
     from psph.scene import SceneError
@@ -57,7 +69,7 @@ def main(argv=None) -> int:
 
     try:
         return _dispatch(args)
-    except (SceneError, OutputError, SnapshotError, SimulationError) as exc:
+    except (SceneError, OutputError, SnapshotError, SimulationError, CheckpointError) as exc:
         print(f"psph: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -68,6 +80,8 @@ def main(argv=None) -> int:
 def _dispatch(args) -> int:
     if args.command == "run":
         return _run(args)
+    if args.command == "resume":
+        return _resume(args)
     if args.command == "compare":
         from psph.analysis.shocktube import compare_snapshot
         text, _ = compare_snapshot(args.snapshot, args.out,
@@ -104,6 +118,20 @@ def _run(args) -> int:
     summary = run_scene(scene, out, steps=args.steps, end_time=args.end_time,
                         progress=not args.quiet, overwrite=args.overwrite, domain=domain)
     if rank == 0:
+        print(summary.text())
+    return 0  # also when a signal stopped the run: the checkpoint is written
+
+
+def _resume(args) -> int:
+    from psph.run import resume_run
+
+    comm = None
+    if _world_size() > 1:
+        from mpi4py import MPI
+        comm = MPI.COMM_WORLD
+    summary = resume_run(args.target, steps=args.steps, end_time=args.end_time,
+                         progress=not args.quiet, out_dir=args.out, comm=comm)
+    if comm is None or comm.Get_rank() == 0:
         print(summary.text())
     return 0
 

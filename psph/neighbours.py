@@ -140,3 +140,81 @@ def knn_smoothing_length(position: np.ndarray, dim: int, n_neighbours: int) -> n
     return d[:, -1]
 
 
+
+
+@njit(cache=True)
+def offset_runs(offsets):
+    """Group the offsets into runs of consecutive x offsets: (m, 4) rows oy, oz, ox0, ox1.
+
+    A run is a maximal sequence of entries of ``offsets`` with the same (oy, oz)
+    and ox increasing by one.  Cells (cx + ox0 .. cx + ox1, cy + oy, cz + oz)
+    are consecutive in the linear cell order, so their particles form one
+    contiguous block of sorted rows, visited in the same order as cell by cell:
+    the loops walk one row range per run instead of one per cell, and clip it
+    to the block once instead of bounds-checking every cell.
+    """
+    m = offsets.shape[0]
+    runs = np.empty((m, 4), dtype=np.int64)
+    nr = 0
+    o = 0
+    while o < m:
+        oy = offsets[o, 1]
+        oz = offsets[o, 2]
+        ox0 = offsets[o, 0]
+        ox1 = ox0
+        while (o + 1 < m and offsets[o + 1, 1] == oy and offsets[o + 1, 2] == oz
+               and offsets[o + 1, 0] == ox1 + 1):
+            o += 1
+            ox1 += 1
+        runs[nr, 0] = oy
+        runs[nr, 1] = oz
+        runs[nr, 2] = ox0
+        runs[nr, 3] = ox1
+        nr += 1
+        o += 1
+    return runs[:nr].copy()
+
+
+@njit(cache=True, error_model="numpy")
+def gather_candidates(i, pos, cut2, cell_coord, cell_start, dims, runs, rows, dist2):
+    """Rows j (in offset order, ids ascending) with not r_ij^2 >= cut2; their r^2.
+
+    Writes ``rows[:m]`` and ``dist2[:m]`` (each at least as long as the number
+    of particles) and returns m.  The test is branch-free (each candidate is
+    stored, and kept by advancing m), so the mostly-unpredictable inside /
+    outside decision costs no branch mispredictions; the order of the kept
+    rows is the cell-by-cell order of the original loops.
+    """
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    zi = pos[i, 2]
+    cxi = cell_coord[i, 0]
+    cyi = cell_coord[i, 1]
+    czi = cell_coord[i, 2]
+    nx = dims[0]
+    ny = dims[1]
+    nz = dims[2]
+    m = 0
+    for r in range(runs.shape[0]):
+        cy = cyi + runs[r, 0]
+        cz = czi + runs[r, 1]
+        if cy < 0 or cz < 0 or cy >= ny or cz >= nz:
+            continue
+        cx0 = max(cxi + runs[r, 2], 0)
+        cx1 = min(cxi + runs[r, 3], nx - 1)
+        if cx0 > cx1:
+            continue
+        base = (cz * ny + cy) * nx
+        j0 = cell_start[base + cx0]
+        j1 = cell_start[base + cx1 + 1]
+        if m + (j1 - j0) > rows.size:
+            raise ValueError("neighbour buffer too small: duplicate cell offsets?")
+        for j in range(j0, j1):
+            dx = xi - pos[j, 0]
+            dy = yi - pos[j, 1]
+            dz = zi - pos[j, 2]
+            r2 = dx * dx + dy * dy + dz * dz
+            rows[m] = j
+            dist2[m] = r2
+            m += not (r2 >= cut2)
+    return m

@@ -1,22 +1,38 @@
-"""Run a scene: output directory, handlers, the step loop, the summary.
+"""Run or resume a scene: output directory, handlers, the step loop, the summary.
 
-This is the Python API behind ``psph run``::
+This is the Python API behind ``psph run`` and ``psph resume``::
 
     from psph.scene import load_scene
-    from psph.run import run_scene
-    summary = run_scene(load_scene("jobs/sod_a.toml"), "runs/sod_a")
+    from psph.run import run_scene, resume_run
+    summary = run_scene(load_scene("jobs/sod_a.toml"), "runs/sod_a", steps=20)
+    summary = resume_run("runs/sod_a", steps=40)   # ends where a straight 40-step run ends
+
+Three handlers are asked "are you due?" after each step: the statistics
+monitor, the snapshot writer and the checkpoint writer.  SIGTERM and SIGUSR1
+(a batch system's "your wall time is nearly up") set a flag; after the step
+in progress, a checkpoint is written and the run returns with
+``RunSummary.interrupted`` set (``psph`` then exits with status 0).
 """
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from psph.io.checkpoint import (CheckpointError, CheckpointWriter, newest_valid_checkpoint,
+                                read_checkpoint)
 from psph.io.output import SnapshotWriter
 from psph.io.progress import Progress
 from psph.io.statistics import StatisticsMonitor
+from psph.particles import ParticleStore
 from psph.simulation import Simulation
+
+#: signals that ask for a checkpoint and a clean exit
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGUSR1)
 
 
 class OutputError(OSError):
@@ -33,15 +49,22 @@ class RunSummary:
     energy_error: float = 0.0
     momentum_error: float = 0.0
     n: int = 0
+    checkpoint: str = ""
+    interrupted: str = ""     # the signal's name when a signal stopped the run
+    start_step: int = 0
 
     def text(self) -> str:
-        rate = self.steps / self.wall_seconds if self.wall_seconds > 0 else 0.0
-        return (f"psph: done -- {self.steps} steps to t = {self.time:.6g} in "
-                f"{self.wall_seconds:.1f} s ({rate:.0f} steps/s), {self.n} particles\n"
-                f"  energy error (E - E0)/|E0| = {self.energy_error:.3e}, "
+        done = self.steps - self.start_step
+        rate = done / self.wall_seconds if self.wall_seconds > 0 else 0.0
+        head = (f"psph: stopped by {self.interrupted} at step {self.steps}, t = {self.time:.6g}; "
+                f"resume with: psph resume {self.out_dir}" if self.interrupted else
+                f"psph: done -- {self.steps} steps to t = {self.time:.6g}")
+        return (f"{head}\n  {done} steps in {self.wall_seconds:.1f} s ({rate:.0f} steps/s), "
+                f"{self.n} particles\n"
+                f"  energy error {self.energy_error:.3e}, "
                 f"momentum error = {self.momentum_error:.3e}\n"
                 f"  output: {self.out_dir} ({len(self.snapshots)} snapshots, statistics.csv, "
-                "scene.toml)")
+                f"scene.toml, checkpoints/)")
 
 
 def prepare_output_dir(out_dir: str, overwrite: bool = False) -> None:
@@ -55,14 +78,45 @@ def prepare_output_dir(out_dir: str, overwrite: bool = False) -> None:
         raise OutputError(f"output directory {out_dir!r} is not writable; "
                           "choose another with --out DIR")
     old = sorted(f for f in os.listdir(out_dir) if f.startswith("snapshot_") and f.endswith(".h5"))
+    ck = os.path.join(out_dir, "checkpoints")
+    if not old and os.path.isdir(ck) and os.listdir(ck):
+        old = ["checkpoints/"]
     if old and not overwrite:
         raise OutputError(f"output directory {out_dir!r} already holds a run ({old[0]} ...); "
-                          "pass --overwrite to replace it, or choose another with --out DIR")
+                          f"continue it with `psph resume {out_dir}`, pass --overwrite to "
+                          "replace it, or choose another with --out DIR")
     if overwrite:
-        for f in old + ["statistics.csv"]:
+        for f in [f for f in old if f != "checkpoints/"] + ["statistics.csv"]:
             p = os.path.join(out_dir, f)
             if os.path.exists(p):
                 os.remove(p)
+        if os.path.isdir(ck):
+            for f in os.listdir(ck):
+                os.remove(os.path.join(ck, f))
+
+
+class _StopRequest:
+    """Signal handlers that only set a flag; restored when the run ends."""
+
+    def __init__(self):
+        self.signum = 0
+        self._old = {}
+
+    def __enter__(self):
+        for s in STOP_SIGNALS:
+            try:
+                self._old[s] = signal.signal(s, self._handle)
+            except ValueError:  # not the main thread: no handlers, no signals
+                pass
+        return self
+
+    def _handle(self, signum, frame):
+        self.signum = signum
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        return False
 
 
 def run_scene(scene, out_dir: str, steps: int | None = None, end_time: float | None = None,
@@ -74,30 +128,147 @@ def run_scene(scene, out_dir: str, steps: int | None = None, end_time: float | N
         prepare_output_dir(out_dir, overwrite)
         with open(os.path.join(out_dir, "scene.toml"), "w") as f:
             f.write(f"# resolved scene ({scene.source})\n" + scene.to_toml())
-    if domain is not None and getattr(domain, "comm", None) is not None:
-        domain.comm.Barrier()
+    _barrier(domain)
     t_end = scene.scene.end_time if end_time is None else float(end_time)
-    stream = stream or sys.stderr
     sim = Simulation(scene, domain=domain)
     snaps = SnapshotWriter(out_dir, scene.scene.snapshot_interval, sim.time)
     stats = StatisticsMonitor(os.path.join(out_dir, "statistics.csv"),
                               scene.scene.statistics_every, rank)
+    ckpt = CheckpointWriter.for_scene(scene, out_dir, rank)
+    snaps.write(sim)
+    stats.record(sim)
+    return _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
+
+
+def resume_run(target: str, steps: int | None = None, end_time: float | None = None,
+               progress: bool = True, out_dir: str | None = None, comm=None,
+               stream=None) -> RunSummary:
+    """Continue a run from a checkpoint, bit for bit, on this communicator's rank count.
+
+    Parameters
+    ----------
+    target : str
+        A run directory (its newest valid checkpoint under ``checkpoints/`` is
+        used) or a checkpoint file.
+    steps : int, optional
+        Stop when the step counter reaches this (as for :func:`run_scene`).
+    end_time : float, optional
+        Default: the end time of the run that wrote the checkpoint.
+    out_dir : str, optional
+        Where output continues; default the run directory the checkpoint is in.
+    comm : mpi4py communicator, optional
+        More than one rank: each rank reads a slab and the MPI domain
+        decomposes the particles afresh.
+    """
+    stream = stream or sys.stderr
+    size = 1 if comm is None else comm.Get_size()
+    rank = 0 if comm is None else comm.Get_rank()
+    path = err = None
+    if rank == 0:
+        try:
+            if os.path.isdir(target):
+                path = newest_valid_checkpoint(
+                    target, warn=lambda m: print(f"psph: warning: {m}", file=stream))
+            else:
+                from psph.io.checkpoint import verify_checkpoint
+                verify_checkpoint(target)
+                path = target
+        except CheckpointError as exc:
+            err = str(exc)
+    if size > 1:
+        path, err = comm.bcast((path, err), root=0)
+    if err:
+        raise CheckpointError(err)
+    head = read_checkpoint(path, verify=False, particles=False)
+    if out_dir is None:
+        d = os.path.dirname(os.path.abspath(path))
+        out_dir = os.path.dirname(d) if os.path.basename(d) == "checkpoints" else d
+    scene = head.scene()
+    if size > 1:
+        from psph.decomposition.domain import MPIDomain
+        periodic = [a in scene.boundaries.periodic for a in ("x", "y", "z")]
+        domain = MPIDomain(comm, head.box_lo, head.box_hi, periodic, scene.dim,
+                           scene.parallel.rebalance_threshold)
+        n = head.n_total
+        rows = slice(n * rank // size, n * (rank + 1) // size)
+    else:
+        domain, rows = None, None
+    ck = read_checkpoint(path, verify=False, rows=rows)
+    arrays = ck.arrays
+    if size == 1 and ck.nranks > 1:
+        # written by several ranks (rows in rank order): the order a 1-rank run keeps
+        by_id = np.argsort(arrays["ids"], kind="stable")
+        arrays = {k: v[by_id] for k, v in arrays.items()}
+    store = ParticleStore(len(arrays["ids"]), tuple(arrays))
+    for k, v in arrays.items():
+        store[k] = v
+    sim = Simulation(scene, domain=domain, store=store, time=ck.time, step=ck.step, dt=ck.dt,
+                     box=(ck.box_lo, ck.box_hi), wall_impulse=ck.wall_impulse, restored=True)
+    sim.counters = dict(ck.counters)
+    t_end = ck.end_time if end_time is None else float(end_time)
+    snaps = SnapshotWriter(out_dir, scene.scene.snapshot_interval, sim.time)
+    snaps.restore(ck.handlers.get("snapshots", {"index": 0, "next_time": sim.time}))
+    stats = StatisticsMonitor(os.path.join(out_dir, "statistics.csv"),
+                              scene.scene.statistics_every, rank, append=True)
+    stats.restore(ck.handlers.get("statistics", {}), step=ck.step)
+    ckpt = CheckpointWriter.for_scene(scene, out_dir, rank)
+    ckpt.last_step = ck.step
+    if rank == 0:
+        print(f"psph: resuming {scene.name!r} from {path} (step {ck.step}, t = {ck.time:.6g}, "
+              f"{ck.n_total} particles, written on {ck.nranks} rank(s)) on {size} rank(s)",
+              file=stream)
+    return _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
+
+
+def _barrier(domain):
+    if domain is not None and getattr(domain, "comm", None) is not None:
+        domain.comm.Barrier()
+
+
+def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -> RunSummary:
+    """The step loop shared by a new and a resumed run."""
+    stream = stream or sys.stderr
+    rank = getattr(sim.domain, "rank", 0)
+    handlers = {"statistics": stats, "snapshots": snaps}
     bar = Progress(t_end, sim.time, steps, enabled=progress and rank == 0, stream=stream)
     wall0 = time.perf_counter()
-    snaps.write(sim)
-    row = stats.record(sim)
-    while sim.time < t_end * (1 - 1e-12) and (steps is None or sim.step_count < steps):
-        limit = min(t_end, snaps.time_limit()) - sim.time
-        sim.step(limit)
-        if stats.due(sim):
-            row = stats.record(sim)
-        if snaps.due(sim) and sim.time < t_end * (1 - 1e-12):
+    start_step = sim.step_count
+    row = stats.rows[-1] if stats.rows else None
+    interrupted = ""
+    with _StopRequest() as stop:
+        while sim.time < t_end * (1 - 1e-12) and (steps is None or sim.step_count < steps):
+            limit = min(t_end, snaps.time_limit()) - sim.time
+            sim.step(limit)
+            if stats.due(sim):
+                row = stats.record(sim)
+            if snaps.due(sim) and sim.time < t_end * (1 - 1e-12):
+                snaps.write(sim)
+            # one reduction: did any rank get a signal, is any rank's wall clock due
+            flags = sim.domain.sum(np.array([float(stop.signum > 0), float(ckpt.hours_due())]))
+            if flags[0] > 0 or flags[1] > 0 or ckpt.due(sim):
+                ckpt.write(sim, handlers, t_end)
+            if flags[0] > 0:
+                interrupted = signal.Signals(stop.signum).name if stop.signum else "a signal"
+                break
+            bar.update(sim.time, sim.step_count, _bar_text(row))
+        if not interrupted:
+            # the state before the run's last outputs: a resume that goes further
+            # writes them (the last snapshot's index, the last line) the same way
+            ckpt.write(sim, handlers, t_end)
+            if stats.last_step != sim.step_count:
+                row = stats.record(sim)
             snaps.write(sim)
-        bar.update(sim.time, sim.step_count, f"dE/E {row['energy_error']:.1e}")
-    if not stats.rows or stats.rows[-1]["step"] != sim.step_count:
-        row = stats.record(sim)
-    snaps.write(sim)
-    bar.update(sim.time, sim.step_count, f"dE/E {row['energy_error']:.1e}", force=True)
+    if row is None:  # interrupted before the first line of a resumed run
+        row = {"energy_error": float("nan"), "momentum_error": float("nan"), "n": sim.store.n,
+               "energy_error_rate": float("nan")}
+    bar.update(sim.time, sim.step_count, _bar_text(row), force=True)
     bar.close()
     return RunSummary(out_dir, sim.step_count, sim.time, time.perf_counter() - wall0,
-                      list(snaps.paths), row["energy_error"], row["momentum_error"], row["n"])
+                      list(snaps.paths), row["energy_error"], row["momentum_error"], row["n"],
+                      ckpt.paths[-1] if ckpt.paths else "", interrupted, start_step)
+
+
+def _bar_text(row) -> str:
+    if row is None:
+        return ""
+    return f"dE/E {row['energy_error']:.1e} | EEPR {row['energy_error_rate']:.1e}"

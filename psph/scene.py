@@ -98,6 +98,12 @@ SCHEMA = {
     "boundaries": {
         "periodic": Key(list, [], doc='periodic axes, e.g. ["x", "y"]'),
     },
+    "checkpoint": {
+        "every_steps": Key(int, 0, non_negative, doc="steps between checkpoints; 0: none"),
+        "every_hours": Key(NUMBER, 0.0, non_negative,
+                           doc="wall-clock hours between checkpoints; 0: none"),
+        "keep": Key(int, 3, positive, doc="how many of the newest checkpoints are kept"),
+    },
     "parallel": {
         "rebalance_threshold": Key(NUMBER, 1.1, in_range(1.0, 100.0, lo_open=True)),
     },

@@ -77,15 +77,42 @@ class Simulation:
         Defaults to a :class:`SerialDomain` over the setup's box.
     store : ParticleStore, optional
         Start from these particles instead of the scene's setup (resume).
+    time, step, dt : optional
+        The clock to start from; dt defaults to :meth:`next_dt` of the state.
+    box : (box_lo, box_hi), optional
+        The domain box; required with ``store`` (the setup is not run).
+    wall_impulse : (3,) array, optional
+        Momentum taken up by fixed particles so far (default zero).
+    restored : bool, default False
+        The store already holds this state's density, forces and signal speeds
+        exactly as the uninterrupted run computed them (a checkpoint): they are
+        kept, not recomputed.  They were computed from the predicted velocity and
+        internal energy of the last step (KDK), so recomputing them from the
+        final values would change the next step's bits.  Requires ``dt``.
     """
 
-    def __init__(self, scene, domain=None, store=None, time=0.0, step=0, dt=None):
+    def __init__(self, scene, domain=None, store=None, time=0.0, step=0, dt=None, *,
+                 box=None, wall_impulse=None, restored=False):
         self.scene = scene
         self.dim = scene.dim
         self.physics = Physics.from_scene(scene)
         self.time = float(time)
         self.step_count = int(step)
-        self.wall_impulse = np.zeros(3)
+        self.wall_impulse = np.zeros(3) if wall_impulse is None else \
+            np.array(wall_impulse, dtype=float)
+        #: open-system budget (injected / accreted / ejected mass and energy, ...);
+        #: global values, saved in checkpoints
+        self.counters = {}
+        if store is not None:
+            if box is None:
+                raise ValueError("Simulation(store=...) needs box=(box_lo, box_hi)")
+            self.box_lo, self.box_hi = (np.asarray(b, dtype=float) for b in box)
+            if domain is None:
+                from psph.domain import SerialDomain
+                periodic = [a in scene.boundaries.periodic for a in ("x", "y", "z")]
+                domain = SerialDomain(self.box_lo, self.box_hi, periodic, self.dim)
+        if restored and dt is None:
+            raise ValueError("Simulation(restored=True) needs the stored dt")
         if store is None:
             ic = build_initial_conditions(scene)
             self.box_lo, self.box_hi = ic.box_lo, ic.box_hi
@@ -95,12 +122,17 @@ class Simulation:
                 domain = SerialDomain(ic.box_lo, ic.box_hi, periodic, self.dim)
             store = domain.scatter_initial(ic) if hasattr(domain, "scatter_initial") else \
                 _store_from_arrays(ic.arrays)
+        elif domain is not None and hasattr(domain, "distribute"):
+            # a given store (resume) may be in any layout: the MPI domain
+            # decomposes it and moves each particle to its owner
+            store = domain.distribute(store)
         self.domain = domain
         self.store = store
         self.cutoff = self.physics.kernel.radius(float(np.max(store["smoothing_length"]))
                                                  if store.n else scene.kernel.h)
         self.cutoff = self.domain.max(self.cutoff)
-        self.compute_forces()
+        if not restored:
+            self.compute_forces()
         self.dt = float(dt) if dt is not None else self.next_dt()
 
     # -- the physics of one force evaluation ------------------------------

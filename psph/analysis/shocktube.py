@@ -273,7 +273,11 @@ def shock_summary(snap: Snapshot, sol: RiemannSolution | None = None) -> dict | 
     if sol.right_wave != "shock":
         return None
     exact = sol.shock_position(snap.time)
-    measured = measured_shock_position(snap, sol)
+    try:
+        measured = measured_shock_position(snap, sol)
+    except ValueError:
+        # no density crosses the half jump (e.g. a density far below the exact one)
+        return {"exact": exact, "measured": float("nan"), "offset_h": float("nan")}
     h = float(snap.scene["kernel"]["h"])
     return {"exact": exact, "measured": measured, "offset_h": (measured - exact) / h}
 

@@ -26,6 +26,14 @@ class SnapshotWriter:
         self.paths = []
         self.next_time = self._after(start_time) if index else start_time
 
+    def state(self) -> dict:
+        """What a checkpoint keeps: the next file's index and the next output time."""
+        return {"index": self.index, "next_time": self.next_time, "interval": self.interval}
+
+    def restore(self, d: dict) -> None:
+        self.index = int(d["index"])
+        self.next_time = float(d["next_time"])
+
     def _after(self, t):
         if self.interval <= 0:
             return float("inf")

@@ -1,18 +1,35 @@
-"""The statistics monitor: one CSV line every N steps (global sums).
+"""The statistics monitor: one CSV line every N steps, global sums (MPI reductions).
 
-Columns: step, time, dt, n, mass, kinetic, thermal, potential, total energy,
-the relative energy error (E - E0)/|E0|, the paper's energy error propagator
-(dE/dt)/E (section 6.3: the change of E since the previous line over the time
-elapsed, divided by E), gas momentum, wall impulse and total momentum.
+Columns, in order (``COLUMNS``):
+
+- ``step, time, dt, n``: the clock and the global particle count
+- ``mass, kinetic, thermal, potential, total``: E = kinetic + thermal + potential
+- ``px, py, pz``: gas momentum; ``wall_px, wall_py, wall_pz``: momentum taken up by
+  fixed (wall) particles; ``momentum_error``: |P - P0| / sum m|v| with
+  P = p_gas + p_wall (for walls and gas at rest initially |P| / sum m|v|)
+- ``lx, ly, lz``: angular momentum sum m r x v about the origin of the run's frame
+- ``injected_mass, injected_energy, accreted_mass, accreted_energy, ejected_mass,
+  ejected_energy``: cumulative open-system budget, from ``sim.counters``
+- ``energy_budget_error``: E - E0 - (E_in - E_out), E_out = accreted + ejected
+- ``energy_error``: the same over |E0| + |E_in| (for a closed system (E - E0)/|E0|)
+- ``energy_error_rate``: the paper's energy error propagator (dE/dt)/E (section
+  6.3): the change of E - E_in + E_out since the previous line over the
+  simulated time elapsed, divided by |E|
 """
 from __future__ import annotations
 
 import math
 import os
 
+import numpy as np
+
+BUDGET = ("injected_mass", "injected_energy", "accreted_mass", "accreted_energy",
+          "ejected_mass", "ejected_energy")
+
 COLUMNS = ("step", "time", "dt", "n", "mass", "kinetic", "thermal", "potential", "total",
            "energy_error", "energy_error_rate", "px", "py", "pz",
-           "wall_px", "wall_py", "wall_pz", "momentum_error")
+           "wall_px", "wall_py", "wall_pz", "momentum_error", "lx", "ly", "lz") + BUDGET + (
+           "energy_budget_error",)
 
 
 class StatisticsMonitor:
@@ -26,6 +43,8 @@ class StatisticsMonitor:
         Cadence in steps.
     rank : int
         Only rank 0 writes.
+    append : bool, default False
+        Continue an existing file (resume) instead of starting a new one.
     """
 
     def __init__(self, path, every: int, rank: int = 0, append: bool = False):
@@ -33,26 +52,62 @@ class StatisticsMonitor:
         self.every = int(every)
         self.rank = rank
         self.e0 = None
-        self.last = None
+        self.last = None          # (time, E - E_in + E_out) of the previous line
+        self.last_step = None     # step of the previous line
+        self.p0 = None            # total momentum of the first line
         self.rows = []
         if path and rank == 0 and not append:
             with open(path, "w") as f:
                 f.write(",".join(COLUMNS) + "\n")
+
+    # -- checkpoint state ---------------------------------------------------
+    def state(self) -> dict:
+        d = {"every": self.every}
+        if self.last_step is not None:
+            d["last_step"] = self.last_step
+        if self.p0 is not None:
+            d["p0"] = np.asarray(self.p0, dtype=float)
+        if self.e0 is not None:
+            d["e0"] = self.e0
+        if self.last is not None:
+            d["last_time"], d["last_budget"] = self.last
+        return d
+
+    def restore(self, d: dict, step: int | None = None) -> None:
+        """Take the state a checkpoint saved; with ``step``, drop the file's lines after it."""
+        self.e0 = d.get("e0")
+        self.last = (d["last_time"], d["last_budget"]) if "last_time" in d else None
+        self.last_step = d.get("last_step")
+        self.p0 = np.asarray(d["p0"], dtype=float) if "p0" in d else None
+        if step is not None and self.path and self.rank == 0 and os.path.exists(self.path):
+            truncate_statistics(self.path, step, self.every)
 
     def due(self, sim) -> bool:
         return sim.step_count % self.every == 0
 
     def record(self, sim) -> dict:
         t = sim.totals()
+        c = getattr(sim, "counters", {}) or {}
+        budget = {k: float(c.get(k, 0.0)) for k in BUDGET}
+        e_in = budget["injected_energy"]
+        e_out = budget["accreted_energy"] + budget["ejected_energy"]
         if self.e0 is None:
-            self.e0 = t["total"]
-        err = (t["total"] - self.e0) / abs(self.e0) if self.e0 else 0.0
+            self.e0 = t["total"] - e_in + e_out
+        open_err = t["total"] - self.e0 - (e_in - e_out)
+        scale = abs(self.e0) + abs(e_in)
+        err = open_err / scale if scale else 0.0
+        b = t["total"] - e_in + e_out
         rate = 0.0
         if self.last is not None and sim.time > self.last[0] and t["total"]:
-            rate = (t["total"] - self.last[1]) / (sim.time - self.last[0]) / t["total"]
-        self.last = (sim.time, t["total"])
-        scale = float(sum(t["momentum_scale"]))
-        perr = float(math.sqrt(sum(x * x for x in t["momentum"]))) / scale if scale else 0.0
+            rate = (b - self.last[1]) / (sim.time - self.last[0]) / abs(t["total"])
+        self.last = (sim.time, b)
+        self.last_step = sim.step_count
+        mscale = float(sum(t["momentum_scale"]))
+        if self.p0 is None:
+            self.p0 = np.array(t["momentum"], dtype=float)
+        dp = np.asarray(t["momentum"]) - self.p0
+        perr = float(math.sqrt(float(np.dot(dp, dp)))) / mscale if mscale else 0.0
+        lx, ly, lz = angular_momentum(sim)
         row = {
             "step": sim.step_count, "time": sim.time, "dt": sim.dt, "n": t["n"],
             "mass": t["mass"], "kinetic": t["kinetic"], "thermal": t["thermal"],
@@ -61,6 +116,7 @@ class StatisticsMonitor:
             "px": t["momentum_gas"][0], "py": t["momentum_gas"][1], "pz": t["momentum_gas"][2],
             "wall_px": sim.wall_impulse[0], "wall_py": sim.wall_impulse[1],
             "wall_pz": sim.wall_impulse[2], "momentum_error": perr,
+            "lx": lx, "ly": ly, "lz": lz, **budget, "energy_budget_error": open_err,
         }
         self.rows.append(row)
         if self.path and self.rank == 0:
@@ -69,9 +125,42 @@ class StatisticsMonitor:
         return row
 
 
+def angular_momentum(sim) -> np.ndarray:
+    """Global sum m r x v (one reduction)."""
+    s = sim.store
+    local = np.sum(s["mass"][:, None] * np.cross(s["position"], s["velocity"]), axis=0) \
+        if s.n else np.zeros(3)
+    return sim.domain.sum(local)
+
+
+def truncate_statistics(path: str, step: int, every: int) -> None:
+    """Keep the header and the lines of steps < ``step`` (and ``step`` itself when due).
+
+    A resumed run continues from a checkpoint at ``step``; lines a killed run
+    wrote after it, and the unscheduled last line of a run that stopped there,
+    would otherwise be duplicated.
+    """
+    with open(path) as f:
+        lines = f.readlines()
+    keep = lines[:1]
+    for line in lines[1:]:
+        try:
+            s = int(line.split(",", 1)[0])
+        except ValueError:
+            continue  # a line cut short by a kill
+        if not line.endswith("\n"):
+            continue
+        if s < step or (s == step and s % every == 0):
+            keep.append(line)
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.writelines(keep)
+    os.replace(tmp, path)
+
+
 def _fmt(v) -> str:
-    if isinstance(v, int):
-        return str(v)
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
     return repr(float(v))
 
 

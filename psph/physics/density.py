@@ -11,51 +11,48 @@ import numpy as np
 from numba import njit
 
 from psph.kernels import GASPHER, kernel_w
+from psph.neighbours import gather_candidates, offset_runs
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def density_sum(targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
                 code, dim, norm, support, self_term):
     """rho_i = sum_j m_j W(r_ij, h_i) for the sorted rows ``targets`` (eq. A10).
 
     Returns the densities and the neighbour counts (pairs inside the support,
     self excluded), both in target order.
+
+    Each target first gathers the rows inside its cutoff (branch-free, see
+    :func:`psph.neighbours.gather_candidates`), then sums over them in that
+    order: neighbour cells in offset order, ids ascending within a cell, the
+    same order and the same floating-point operations as a cell-by-cell loop,
+    so the sums are bitwise those of the plain cell-by-cell loop.
     """
     n = targets.size
     rho = np.empty(n)
     nngb = np.zeros(n, dtype=np.int64)
     singular = code == GASPHER and dim > 1
+    runs = offset_runs(offsets)
+    rows = np.empty(pos.shape[0], dtype=np.int64)
+    dist2 = np.empty(pos.shape[0])
     for t in range(n):
         i = targets[t]
         hi = h[i]
         cut2 = (support * hi) * (support * hi)
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        zi = pos[i, 2]
+        m = gather_candidates(i, pos, cut2, cell_coord, cell_start, dims, runs, rows, dist2)
         acc = 0.0
         cnt = 0
-        for o in range(offsets.shape[0]):
-            cx = cell_coord[i, 0] + offsets[o, 0]
-            cy = cell_coord[i, 1] + offsets[o, 1]
-            cz = cell_coord[i, 2] + offsets[o, 2]
-            if cx < 0 or cy < 0 or cz < 0 or cx >= dims[0] or cy >= dims[1] or cz >= dims[2]:
+        for k in range(m):
+            j = rows[k]
+            if j == i:
+                if self_term:
+                    acc += mass[j] * kernel_w(code, dim, 0.0, hi, norm, support)
                 continue
-            c = (cz * dims[1] + cy) * dims[0] + cx
-            for j in range(cell_start[c], cell_start[c + 1]):
-                dx = xi - pos[j, 0]
-                dy = yi - pos[j, 1]
-                dz = zi - pos[j, 2]
-                r2 = dx * dx + dy * dy + dz * dz
-                if r2 >= cut2:
-                    continue
-                if j == i:
-                    if self_term:
-                        acc += mass[j] * kernel_w(code, dim, 0.0, hi, norm, support)
-                    continue
-                if r2 == 0.0 and singular:
-                    continue
-                acc += mass[j] * kernel_w(code, dim, r2, hi, norm, support)
-                cnt += 1
+            r2 = dist2[k]
+            if r2 == 0.0 and singular:
+                continue
+            acc += mass[j] * kernel_w(code, dim, r2, hi, norm, support)
+            cnt += 1
         rho[t] = acc
         nngb[t] = cnt
     return rho, nngb

@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# The main job: set up what is missing, then run the Sod shock tube (paper B1)
+# with each kernel and compare it with the exact solution (L1 errors + PNG plots).
+#
+#   bash jobs/main.sh
+#
+# Output: runs/sod_a_<kernel>/ (snapshots, statistics.csv, scene.toml) and
+# runs/sod_a_<kernel>/snapshot_0001_compare.png
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$here"
+bash jobs/setup.sh
+psph="$here/.venv/bin/psph"
+for kernel in gasper cubic gaussian; do
+  "$psph" run jobs/sod_a.toml --set kernel.type="$kernel" --out "runs/sod_a_$kernel" --overwrite
+  "$psph" compare "runs/sod_a_$kernel/snapshot_0001.h5"
+done

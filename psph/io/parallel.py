@@ -1,0 +1,117 @@
+"""Parallel snapshot writers: one HDF5 file written by every rank (DESIGN.md section 5).
+
+Rank r's particles (in its local, id-sorted order) fill the rows
+``[offset_r, offset_r + n_r)`` of every ``/PartType0`` dataset, offsets in rank
+order.  Two writers give the same file contents:
+
+* ``"mpio"``: collective writes with h5py's ``mpio`` driver (needs h5py built
+  with MPI, ``h5py.get_config().mpi``);
+* ``"turns"``: rank 0 creates the file (header, full-size datasets, its own
+  slab); then each rank in turn opens it, writes its slab and passes a token.
+
+``write_snapshot_parallel(..., method="auto")`` picks ``"mpio"`` when h5py has
+MPI support.  Either way the file is written under a temporary name and
+renamed by rank 0 once every rank is done.  :func:`psph.io.snapshot.read_snapshot`
+sorts by id, so readers see the same particles whatever the rank count.
+"""
+from __future__ import annotations
+
+import os
+
+import h5py
+import numpy as np
+
+from psph.io.snapshot import create_datasets, write_header
+
+METHODS = ("auto", "mpio", "turns")
+
+
+def has_mpio() -> bool:
+    """Whether this h5py was built with MPI (the ``mpio`` driver)."""
+    return bool(h5py.get_config().mpi)
+
+
+def write_snapshot_parallel(comm, path, arrays: dict, method: str = "auto", **header) -> str:
+    """Write this rank's rows of a snapshot into one shared file (collective).
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+    path : str
+        Final file name (the same on every rank).
+    arrays : dict of dataset name -> ndarray
+        This rank's rows (as from :func:`psph.io.snapshot.snapshot_arrays`);
+        the same names, dtypes and row shapes on every rank, possibly 0 rows.
+    method : {"auto", "mpio", "turns"}, default "auto"
+    **header
+        ``time``, ``step``, ``dimension``, ``box_size``, ``scene_text`` as for
+        :func:`psph.io.snapshot.write_header`.
+
+    Returns
+    -------
+    str
+        The method used.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if method == "auto":
+        method = "mpio" if has_mpio() else "turns"
+    if method == "mpio" and not has_mpio():
+        raise RuntimeError("h5py has no MPI support (h5py.get_config().mpi is False); "
+                           "use method='turns' or build h5py with HDF5_MPI=ON")
+    rank, size = comm.Get_rank(), comm.Get_size()
+    n_local = len(arrays["ParticleIDs"])
+    counts = np.empty(size, dtype=np.int64)
+    comm.Allgather(np.array([n_local], dtype=np.int64), counts)
+    offset = int(counts[:rank].sum())
+    n_total = int(counts.sum())
+    dtypes = {k: (v.dtype, v.shape[1] if v.ndim > 1 else 1) for k, v in arrays.items()}
+    tmp = f"{path}.tmp-mpi"
+    if method == "mpio":
+        with h5py.File(tmp, "w", driver="mpio", comm=comm) as f:
+            write_header(f, n_total=n_total, **header)
+            dsets = create_datasets(f, n_total, dtypes)
+            for name in sorted(arrays):  # same order on every rank: collective calls pair up
+                _write_collective(dsets[name], arrays[name], offset)
+    else:
+        token = np.zeros(1, dtype=np.int64)
+        if rank > 0:
+            comm.Recv(token, source=rank - 1, tag=77)
+        with h5py.File(tmp, "w" if rank == 0 else "r+") as f:
+            if rank == 0:
+                write_header(f, n_total=n_total, **header)
+                dsets = create_datasets(f, n_total, dtypes)
+            else:
+                dsets = f["PartType0"]
+            for name in sorted(arrays):
+                if n_local:
+                    dsets[name][offset:offset + n_local] = arrays[name]
+        if rank + 1 < size:
+            comm.Send(token, dest=rank + 1, tag=77)
+    comm.Barrier()
+    if rank == 0:
+        os.replace(tmp, path)
+    comm.Barrier()
+    return method
+
+
+def _write_collective(ds, a, offset):
+    """Every rank takes part in the write, an empty rank with an empty selection."""
+    from h5py import h5fd, h5p, h5s
+
+    a = np.ascontiguousarray(a, dtype=ds.dtype)
+    n = a.shape[0]
+    row = ds.shape[1:]
+    fspace = ds.id.get_space()
+    if n:
+        fspace.select_hyperslab((offset,) + (0,) * len(row), (n,) + row)
+        mspace = h5s.create_simple(a.shape)
+        buf = a
+    else:
+        fspace.select_none()
+        mspace = h5s.create_simple((1,) + row)
+        mspace.select_none()
+        buf = np.zeros((1,) + row, dtype=ds.dtype)
+    dxpl = h5p.create(h5p.DATASET_XFER)
+    dxpl.set_dxpl_mpio(h5fd.MPIO_COLLECTIVE)
+    ds.id.write(mspace, fspace, buf, dxpl=dxpl)

@@ -1,0 +1,113 @@
+"""Scene validation and the one-line errors a user sees."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+from psph.cli import main
+from psph.scene import SceneError, load_scene, parse_assignment
+
+JOBS = os.path.join(os.path.dirname(__file__), "..", "jobs")
+SOD = os.path.join(JOBS, "sod_a.toml")
+
+
+def error_line(capsys, argv):
+    rc = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    return rc, [line for line in err if line.startswith("psph: error")]
+
+
+@pytest.mark.parametrize("scene", ["sod_a", "sod_b", "blast"])
+@pytest.mark.parametrize("kernel", ["cubic", "gaussian", "gasper"])
+def test_shipped_scenes_validate_with_every_kernel(scene, kernel):
+    s = load_scene(os.path.join(JOBS, f"{scene}.toml"), overrides=[f"kernel.type={kernel}"])
+    assert s.kernel.type == kernel and s.setup.n_particles == 2001 and s.kernel.h == 0.05
+
+
+def test_presets_and_overrides_apply_in_order():
+    s = load_scene(SOD, preset="quick", overrides=["setup.n_particles=601"])
+    assert s.setup.n_particles == 601 and s.kernel.h == 0.2
+
+
+def test_scene_is_frozen():
+    s = load_scene(SOD)
+    with pytest.raises(AttributeError):
+        s.kernel.h = 1.0
+
+
+@pytest.mark.parametrize("override,fragment", [
+    ("kernel.hh=0.05", "[kernel] unknown key 'hh'; accepted keys: type, h,"),
+    ("kernel.h=-0.05", "[kernel] h = -0.05: must be > 0"),
+    ("kernel.h=\"big\"", "[kernel] h = 'big' (str): expected a number"),
+    ("kernel.type=wendland", "[kernel] type = 'wendland': accepted values are 'cubic', 'gaussian', 'gasper'"),
+    ("scene.dimension=4", "[scene] dimension = 4: accepted values are 1, 2, 3"),
+    ("setup.kind=disc", "[setup] kind = 'disc': accepted values are"),
+    ("eos.gamma=1", "[eos] gamma = 1.0: must be in (1.0, 10.0]"),
+    ("setup.x_interface=200", "x_interface = 200.0 must lie inside"),
+    ("boundaries.periodic=[\"y\"]", "entries must be axis names among ['x']"),
+    ("kernels.h=1", "unknown section [kernels]"),
+])
+def test_bad_values_give_one_line_errors_naming_key_value_and_fix(capsys, override, fragment):
+    # given a valid scene, when one key is made invalid on the command line
+    rc, lines = error_line(capsys, ["run", SOD, "--set", override, "--out", "/nonexistent/x"])
+    # then psph exits with 2 and prints exactly one error line naming the problem
+    assert rc == 2
+    assert len(lines) == 1
+    assert fragment in lines[0]
+
+
+def test_missing_scene_file(capsys):
+    rc, lines = error_line(capsys, ["run", "jobs/no_such_scene.toml"])
+    assert rc == 2 and "scene file 'jobs/no_such_scene.toml' not found" in lines[0]
+
+
+def test_malformed_toml(tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text("[scene\nname = 1\n")
+    rc, lines = error_line(capsys, ["run", str(p)])
+    assert rc == 2 and "not valid TOML" in lines[0]
+
+
+def test_missing_required_key(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text('[scene]\nname = "x"\ndimension = 1\nend_time = 1.0\n[kernel]\ntype = "cubic"\n'
+                 '[setup]\nkind = "shock_tube"\nrho_left = 1.0\nrho_right = 0.5\nu_left = 1.0\n'
+                 'u_right = 1.0\n')
+    rc, lines = error_line(capsys, ["run", str(p)])
+    assert rc == 2 and "[kernel] missing required key 'h'" in lines[0]
+
+
+def test_unwritable_output_directory(tmp_path, capsys):
+    # a path below a regular file cannot be created, even by root
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    rc, lines = error_line(capsys, ["run", SOD, "--preset", "quick", "--out", str(blocker / "out")])
+    assert rc == 2 and "cannot create output directory" in lines[0] and "--out DIR" in lines[0]
+
+
+def test_existing_run_is_not_overwritten_without_asking(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", SOD, "--preset", "quick", "--out", str(out), "--steps", "3", "--quiet"]) == 0
+    before = (out / "snapshot_0000.h5").read_bytes()
+    rc, lines = error_line(capsys, ["run", SOD, "--preset", "quick", "--out", str(out), "--steps", "3"])
+    assert rc == 2 and "already holds a run" in lines[0] and "--overwrite" in lines[0]
+    assert (out / "snapshot_0000.h5").read_bytes() == before
+
+
+def test_unknown_preset(capsys):
+    rc, lines = error_line(capsys, ["run", SOD, "--preset", "huge"])
+    assert rc == 2 and "no preset 'huge' (presets: quick, fine)" in lines[0]
+
+
+def test_set_parses_toml_values_and_falls_back_to_strings():
+    assert parse_assignment("kernel.h=0.1") == {"kernel": {"h": 0.1}}
+    assert parse_assignment("kernel.type=cubic") == {"kernel": {"type": "cubic"}}
+    assert parse_assignment("boundaries.periodic=[\"x\"]") == {"boundaries": {"periodic": ["x"]}}
+    with pytest.raises(SceneError, match="expected section.key=value"):
+        parse_assignment("kernel")
+
+
+def test_psph_entry_point_prints_usage():
+    out = subprocess.run([sys.executable, "-m", "psph.cli", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "run" in out.stdout and "compare" in out.stdout
