@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The main job: set up what is missing, then run the Sod shock tube (paper B1)
-# with each kernel and compare it with the exact solution (L1 errors + PNG plots).
+# with each kernel at h = 2 dx (preset "resolved", see docs/accuracy.md) and compare
+# it with the exact solution (L1 errors + PNG plots).
 #
 #   bash jobs/main.sh
 #
@@ -12,6 +13,6 @@ cd "$here"
 bash jobs/setup.sh
 psph="$here/.venv/bin/psph"
 for kernel in gasper cubic gaussian; do
-  "$psph" run jobs/sod_a.toml --set kernel.type="$kernel" --out "runs/sod_a_$kernel" --overwrite
+  "$psph" run jobs/sod_a.toml --preset resolved --set kernel.type="$kernel" --out "runs/sod_a_$kernel" --overwrite
   "$psph" compare "runs/sod_a_$kernel/snapshot_0001.h5"
 done

@@ -74,8 +74,9 @@ SCHEMA = {
                       doc="truncation radius l in units of h (Gaussian, GASPHER)"),
         "normalisation": Key(str, "unit", choices=("unit", "printed"),
                              doc="GASPHER 1D: unit integral, or eq. 8 as printed (integral 2)"),
-        "self_term": Key(str, "auto", choices=("auto", "include", "exclude"),
-                         doc="summation density self term; auto: excluded for GASPHER only"),
+        "self_term": Key(str, "auto", choices=("auto", "include", "exclude", "volume"),
+                         doc="summation density self term; auto: excluded for GASPHER only; "
+                             "volume: GASPHER's self-consistent self term"),
         "cells_per_cutoff": Key(int, 1, in_range(1, 4), doc="neighbour-grid cells per cutoff"),
     },
     "eos": {
@@ -282,6 +283,10 @@ def _cross_checks(d: dict, source: str) -> None:
         if a not in axes:
             raise SceneError(f"{source}: [boundaries] periodic = {d['boundaries']['periodic']!r}: "
                              f"entries must be axis names among {list(axes)} for a {dim}D scene")
+    if d["kernel"]["self_term"] == "volume" and d["kernel"]["type"] != "gasper":
+        raise SceneError(f"{source}: [kernel] self_term = 'volume' is the GASPHER density "
+                         f"correction; kernel type {d['kernel']['type']!r} includes its self term "
+                         "already (use 'auto')")
     if d["kernel"]["type"] == "gasper" and d["kernel"]["self_term"] == "include" and dim > 1:
         raise SceneError(f"{source}: [kernel] self_term = 'include': the GASPHER kernel is "
                          "singular at r = 0 in 2D/3D; use 'auto' or 'exclude'")

@@ -17,7 +17,7 @@ from psph import integrate
 from psph.kernels import get_kernel
 from psph.neighbours import build_cell_grid
 from psph.particles import BASE_FIELDS, ParticleStore
-from psph.physics.density import density_sum
+from psph.physics.density import density_sum, volume_self_term
 from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
 from psph.physics.hydro import AV_FORMS, NO_VISCOSITY, hydro_forces
 from psph.setups import build_initial_conditions
@@ -44,11 +44,12 @@ class Physics:
     force: float
     dt_max: float
     cells_per_cutoff: int
+    volume_self_term: bool = False
 
     @classmethod
     def from_scene(cls, scene):
         k = scene.kernel
-        self_term = {"auto": None, "include": True, "exclude": False}[k.self_term]
+        self_term = {"auto": None, "include": True, "exclude": False, "volume": False}[k.self_term]
         kernel = get_kernel(k.type, scene.dim, k.cutoff, k.normalisation, self_term)
         return cls(
             kernel=kernel,
@@ -64,6 +65,7 @@ class Physics:
             force=scene.time.force,
             dt_max=scene.time.dt_max,
             cells_per_cutoff=k.cells_per_cutoff,
+            volume_self_term=k.self_term == "volume",
         )
 
 
@@ -163,6 +165,9 @@ class Simulation:
         rho, nngb = density_sum(targets, srt["position"], srt["mass"], srt["smoothing_length"],
                                 grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
                                 k.code, k.dim, k.norm, k.support, k.self_term)
+        if ph.volume_self_term:
+            h_t = srt["smoothing_length"][targets]
+            rho = volume_self_term(rho, srt["mass"][targets], h_t, self.dim)
         s["density"][perm] = rho
         s["neighbours"][perm] = nngb
         bad = ~(s["density"] > 0.0)

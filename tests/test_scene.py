@@ -97,7 +97,7 @@ def test_existing_run_is_not_overwritten_without_asking(tmp_path, capsys):
 
 def test_unknown_preset(capsys):
     rc, lines = error_line(capsys, ["run", SOD, "--preset", "huge"])
-    assert rc == 2 and "no preset 'huge' (presets: quick, fine)" in lines[0]
+    assert rc == 2 and "no preset 'huge' (presets: quick, fine, resolved, resolved_fine)" in lines[0]
 
 
 def test_set_parses_toml_values_and_falls_back_to_strings():

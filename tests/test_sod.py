@@ -61,3 +61,46 @@ def test_entropy_does_not_decrease_through_the_shock(sod_run):
     # (the smoothed density jump at the diaphragm starts slightly off the initial states)
     moving = ~last["fixed"]
     assert np.min(a1[moving] / a0[moving]) > 0.995, kernel
+
+
+def l1_density(tmp_path_factory, scene, kernel, preset):
+    summary, first, last, stats = run(tmp_path_factory, scene, f"kernel.type={kernel}",
+                                      preset=preset)
+    assert np.all(np.isfinite(last["density"])) and np.all(np.isfinite(last["velocity"]))
+    return l1_errors(last)["density"], last
+
+
+# Acceptance bounds of the serial-core issue: L1 <= 5e-3 at 2001 particles and
+# <= 2.5e-3 at 4x the particles (h scaled with the spacing).  They hold at
+# h = 2 dx (preset "resolved"); at the paper's h = dx no kernel meets them
+# (docs/accuracy.md has the full table, benchmarks/accuracy_sod.py makes it).
+@pytest.mark.parametrize("scene", ["sod_a", "sod_b"])
+def test_gaussian_sod_l1_at_2001_particles(tmp_path_factory, scene):
+    err, _ = l1_density(tmp_path_factory, scene, "gaussian", "resolved")
+    assert err <= 5e-3, err
+
+
+@pytest.mark.slow
+def test_gaussian_sod_l1_at_four_times_the_particles(tmp_path_factory):
+    err, _ = l1_density(tmp_path_factory, "sod_a", "gaussian", "resolved_fine")
+    assert err <= 2.5e-3, err
+
+
+@pytest.mark.parametrize("kernel", ["cubic", "gaussian"])
+def test_blast_wave_runs_to_the_end_and_places_the_shock_within_2h(tmp_path_factory, kernel):
+    from psph.analysis.shocktube import measured_shock_position
+
+    err, last = l1_density(tmp_path_factory, "blast", kernel, "resolved")
+    sol = exact_for_snapshot(last)
+    assert last.time == pytest.approx(last.scene["scene"]["end_time"], rel=1e-12)
+    offset = measured_shock_position(last, sol) - sol.shock_position(last.time)
+    assert abs(offset) <= 2 * last.scene["kernel"]["h"], offset
+
+
+def test_compare_writes_a_png_and_reports_the_errors(tmp_path_factory):
+    summary, first, last, stats = run(tmp_path_factory, "sod_b", "kernel.type=gaussian",
+                                      preset="quick")
+    text, errors = compare_snapshot(last.path)
+    with open(errors["png"], "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    assert "density" in text and errors["density"] < 0.2

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from psph.kernels import GASPHER, kernel_w
-from psph.neighbours import gather_candidates, offset_runs
+from psph.kernels import CUBIC, GASPHER, GAUSSIAN, kernel_w
+from psph.neighbours import cell_candidates, offset_runs, select_within
 
 
 @njit(cache=True, error_model="numpy")
@@ -22,24 +22,70 @@ def density_sum(targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
     Returns the densities and the neighbour counts (pairs inside the support,
     self excluded), both in target order.
 
-    Each target first gathers the rows inside its cutoff (branch-free, see
-    :func:`psph.neighbours.gather_candidates`), then sums over them in that
-    order: neighbour cells in offset order, ids ascending within a cell, the
-    same order and the same floating-point operations as a cell-by-cell loop,
-    so the sums are bitwise those of the plain cell-by-cell loop.
+    Dispatches once per call to a copy of the loop specialised to the kernel
+    and dimension (the kernel's branches fold away).  Every copy sums over
+    neighbour cells in offset order, ids ascending within a cell, with the
+    floating-point operations of :func:`psph.kernels.kernel_w`: the result is
+    bitwise that of the plain cell-by-cell loop, whatever the specialisation.
+    """
+    if code == GASPHER:
+        if dim == 3:
+            return _density_loop(GASPHER, 3, targets, pos, mass, h, cell_coord, cell_start,
+                                 dims, offsets, norm, support, self_term)
+        if dim == 2:
+            return _density_loop(GASPHER, 2, targets, pos, mass, h, cell_coord, cell_start,
+                                 dims, offsets, norm, support, self_term)
+    elif code == GAUSSIAN:
+        if dim == 3:
+            return _density_loop(GAUSSIAN, 3, targets, pos, mass, h, cell_coord, cell_start,
+                                 dims, offsets, norm, support, self_term)
+        if dim == 2:
+            return _density_loop(GAUSSIAN, 2, targets, pos, mass, h, cell_coord, cell_start,
+                                 dims, offsets, norm, support, self_term)
+    elif code == CUBIC:
+        if dim == 3:
+            return _density_loop(CUBIC, 3, targets, pos, mass, h, cell_coord, cell_start,
+                                 dims, offsets, norm, support, self_term)
+        if dim == 2:
+            return _density_loop(CUBIC, 2, targets, pos, mass, h, cell_coord, cell_start,
+                                 dims, offsets, norm, support, self_term)
+    # 1D (all kernels) and anything else: the generic loop, branching per pair
+    return _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start,
+                         dims, offsets, norm, support, self_term)
+
+
+@njit(inline="always", error_model="numpy")
+def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
+                  norm, support, self_term):
+    """The density loop; inlined into :func:`density_sum` once per (code, dim).
+
+    Each target selects the rows inside its cutoff from its cell's candidate
+    list (built once per cell, :func:`psph.neighbours.cell_candidates`), then
+    sums over them in that order.
     """
     n = targets.size
     rho = np.empty(n)
     nngb = np.zeros(n, dtype=np.int64)
     singular = code == GASPHER and dim > 1
     runs = offset_runs(offsets)
-    rows = np.empty(pos.shape[0], dtype=np.int64)
-    dist2 = np.empty(pos.shape[0])
+    npart = pos.shape[0]
+    cand_row = np.empty(npart, dtype=np.int64)
+    cand_pos = np.empty((3, npart))
+    rows = np.empty(npart, dtype=np.int64)
+    dist2 = np.empty(npart)
+    nc = 0
+    last = (-1, -1, -1)
     for t in range(n):
         i = targets[t]
+        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
+        if cell != last:
+            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
+                                 cand_row, cand_pos)
+            last = cell
         hi = h[i]
         cut2 = (support * hi) * (support * hi)
-        m = gather_candidates(i, pos, cut2, cell_coord, cell_start, dims, runs, rows, dist2)
+        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
+                          rows, dist2)
         acc = 0.0
         cnt = 0
         for k in range(m):
@@ -81,3 +127,42 @@ def density_sum_brute(targets, pos, mass, h, code, dim, norm, support, self_term
             acc += mass[j] * kernel_w(code, dim, r2, h[i], norm, support)
         rho[t] = acc
     return rho
+
+
+def volume_self_term(rho_others, mass, h, dim, iterations=60):
+    """GASPHER density with a self-consistent self term (``kernel.self_term = "volume"``).
+
+    The paper excludes j = i, so a particle's own mass is missing from its
+    density.  Spreading that mass uniformly over the particle's own volume
+    V_i = m_i / rho_i (a ball, or a segment in 1D, of radius R_i) and using
+    GASPHER's enclosed weight erf(R/h) gives the self contribution
+    rho_i erf(R_i / h), hence
+
+        rho_i = sum_{j != i} m_j W_ij / erfc(R_i / h),   V_i = m_i / rho_i,
+
+    solved per particle by bisection on rho erfc(R(rho)/h) = sum_{j != i} m_j W_ij,
+    whose left side increases monotonically with rho (a fixed-point iteration
+    oscillates at h ~ dx).  On a 1D lattice with h = dx it gives 0.96 of the
+    true density where the plain sum gives 0.44.
+    """
+    from scipy.special import erfc
+
+    unit_ball = {1: 2.0, 2: np.pi, 3: 4.0 * np.pi / 3.0}[dim]
+
+    def excess(rho):
+        radius = (mass / (rho * unit_ball)) ** (1.0 / dim)
+        return rho * erfc(radius / h) - rho_others
+
+    lo = rho_others.copy()          # excess(lo) <= 0: erfc <= 1
+    hi = rho_others * 2.0
+    for _ in range(200):            # grow hi until excess(hi) >= 0
+        bad = excess(hi) < 0.0
+        if not bad.any():
+            break
+        hi[bad] *= 2.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        up = excess(mid) < 0.0
+        lo = np.where(up, mid, lo)
+        hi = np.where(up, hi, mid)
+    return 0.5 * (lo + hi)
