@@ -4,7 +4,10 @@ A "pair interaction" is a pair (i, j), j != i, with r_ij inside the kernel
 support that a loop evaluates; a "candidate" is any j the loop looks at (every
 particle of every neighbour cell, i itself included).  Both are counted by
 :func:`pair_counts`, which walks the cells exactly as the loops do, and the
-throughput is pairs / (median wall time of one call).
+throughput is pairs / (median time of one call), the time being the CPU
+time of the calling thread (``time.thread_time``): on an idle machine it is
+the wall time, on a shared one it leaves out the time the thread waited for
+a core (the wall-clock figure is recorded too, ``pairs_per_wall_s``).
 
 Each case is a jittered unit lattice (uniform offsets of up to ``JITTER``
 spacings per axis, seeded) with fixed h chosen so that the support of radius
@@ -99,6 +102,7 @@ def machine_info() -> dict:
         "python": platform.python_version(),
         "platform": platform.platform(),
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
     }
 
 
@@ -163,13 +167,16 @@ def _hydro_call(case, fn, rho, pres, cs):
 
 
 def _time(call, targets, repeats):
+    """(CPU seconds of this thread, wall seconds) of each of ``repeats`` calls."""
     call(targets)                                       # warm-up (compiles or loads the cache)
-    times = []
+    cpu, wall = [], []
     for _ in range(repeats):
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         call(targets)
-        times.append(time.perf_counter() - t0)
-    return times
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+    return cpu, wall
 
 
 def measure_case(case: dict, repeats: int, density_fn=density_sum, hydro_fn=hydro_forces,
@@ -184,7 +191,7 @@ def measure_case(case: dict, repeats: int, density_fn=density_sum, hydro_fn=hydr
     out = []
     for loop, call in (("density", _density_call(case, density_fn)),
                        ("force", _hydro_call(case, hydro_fn, rho, pres, cs))):
-        times = _time(call, case["targets"], repeats)
+        times, wall = _time(call, case["targets"], repeats)
         med = statistics.median(times)
         k = case["kernel"]
         nt = int(case["targets"].size)
@@ -197,8 +204,10 @@ def measure_case(case: dict, repeats: int, density_fn=density_sum, hydro_fn=hydr
             "mean_neighbours": case["pairs"] / nt,
             "candidates": case["candidates"], "pairs": case["pairs"],
             "pair_fraction": case["pairs"] / case["candidates"],
-            "repeats": repeats, "times_s": times, "median_s": med,
+            "repeats": repeats, "cpu_times_s": times, "wall_times_s": wall, "median_s": med,
+            "median_wall_s": statistics.median(wall),
             "pairs_per_s": case["pairs"] / med, "candidates_per_s": case["candidates"] / med,
+            "pairs_per_wall_s": case["pairs"] / statistics.median(wall),
         })
     return out
 
@@ -223,14 +232,20 @@ def run_cases(quick: bool = False, repeats: int | None = None, density_fn=densit
 
 
 _HEAD = (f"{'dim':>3} {'kernel':<8} {'loop':<7} {'cpc':>3} {'targets':>8} {'nngb':>6} "
-         f"{'pairs':>10} {'cand':>11} {'ratio':>5} {'median s':>9} {'pairs/s':>9} {'cand/s':>9}")
+         f"{'pairs':>10} {'cand':>11} {'ratio':>5} {'median s':>9} {'pairs/s':>9} {'cand/s':>9} "
+         f"{'wall p/s':>9}")
 
 
 def _row(r: dict) -> str:
     return (f"{r['dim']:>3} {r['kernel']:<8} {r['loop']:<7} {r['cells_per_cutoff']:>3} "
             f"{r['n_targets']:>8} {r['mean_neighbours']:>6.1f} {r['pairs']:>10} "
             f"{r['candidates']:>11} {r['pair_fraction']:>5.3f} {r['median_s']:>9.4f} "
-            f"{r['pairs_per_s']:>9.3g} {r['candidates_per_s']:>9.3g}")
+            f"{r['pairs_per_s']:>9.3g} {r['candidates_per_s']:>9.3g} {r['pairs_per_wall_s']:>9.3g}")
+
+
+def _load(d: dict) -> str:
+    la = d.get("load_average")
+    return "n/a" if not la else "/".join(f"{x:.2f}" for x in la)
 
 
 def format_table(records: list[dict], machine: dict, settings: dict) -> str:
@@ -242,14 +257,17 @@ def format_table(records: list[dict], machine: dict, settings: dict) -> str:
         f"{machine['platform']}",
         f"software: python {machine['python']}, numba {machine['numba']}, "
         f"numpy {machine['numpy']}",
-        f"date    : {machine['date']}",
+        f"date    : {machine['date']} (load average at start {_load(machine)}, at end "
+        f"{_load(settings)})",
         f"command : {settings['command']}",
         f"cases   : jittered unit lattice (jitter {JITTER}), fixed h for "
         f"{', '.join(f'{d}D {n}' for d, n in NEIGHBOURS.items())} neighbours inside "
         f"the support; Gaussian and GASPHER l = {CUTOFF:g}, cubic support 2h; force loop "
         f"with Monaghan AV (alpha {ALPHA:g}, beta {BETA:g}).",
         "          pairs = (i, j != i) inside the support, cand = j examined, "
-        "ratio = pairs / cand, nngb = pairs per target, cpc = cells_per_cutoff",
+        "ratio = pairs / cand, nngb = pairs per target, cpc = cells_per_cutoff,",
+        "          median s = median CPU time of the thread per call, pairs/s and cand/s from "
+        "it, wall p/s from the median wall time",
         "",
         _HEAD,
     ]
@@ -294,6 +312,7 @@ def run_loop_benchmark(quick: bool = False, out_dir: str = "benchmarks/results")
     print(_HEAD, flush=True)
     records = run_cases(quick=quick, repeats=repeats)
     settings["wall_s"] = time.perf_counter() - t0
+    settings["load_average"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
     doc = {"machine": machine, "settings": settings, "results": records}
     os.makedirs(out_dir, exist_ok=True)
     with open(os.path.join(out_dir, f"loops_{tag}.json"), "w") as f:

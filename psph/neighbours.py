@@ -140,8 +140,6 @@ def knn_smoothing_length(position: np.ndarray, dim: int, n_neighbours: int) -> n
     return d[:, -1]
 
 
-
-
 @njit(cache=True)
 def offset_runs(offsets):
     """Group the offsets into runs of consecutive x offsets: (m, 4) rows oy, oz, ox0, ox1.
@@ -176,45 +174,60 @@ def offset_runs(offsets):
 
 
 @njit(cache=True, error_model="numpy")
-def gather_candidates(i, pos, cut2, cell_coord, cell_start, dims, runs, rows, dist2):
-    """Rows j (in offset order, ids ascending) with not r_ij^2 >= cut2; their r^2.
+def cell_candidates(cx, cy, cz, pos, cell_start, dims, runs, cand_row, cand_pos):
+    """Every row of the neighbour cells of cell (cx, cy, cz), in the loops' order.
 
-    Writes ``rows[:m]`` and ``dist2[:m]`` (each at least as long as the number
-    of particles) and returns m.  The test is branch-free (each candidate is
-    stored, and kept by advancing m), so the mostly-unpredictable inside /
-    outside decision costs no branch mispredictions; the order of the kept
-    rows is the cell-by-cell order of the original loops.
+    Cells in offset order, rows (ids) ascending within a cell; ``cand_row[:nc]``
+    gets the rows and ``cand_pos[:, :nc]`` their coordinates (axis first, so
+    that the distance loop reads three contiguous arrays).  Returns nc.  All
+    particles of a cell share this list, so it is built once per cell.
     """
-    xi = pos[i, 0]
-    yi = pos[i, 1]
-    zi = pos[i, 2]
-    cxi = cell_coord[i, 0]
-    cyi = cell_coord[i, 1]
-    czi = cell_coord[i, 2]
     nx = dims[0]
     ny = dims[1]
     nz = dims[2]
-    m = 0
+    nc = 0
     for r in range(runs.shape[0]):
-        cy = cyi + runs[r, 0]
-        cz = czi + runs[r, 1]
-        if cy < 0 or cz < 0 or cy >= ny or cz >= nz:
+        y = cy + runs[r, 0]
+        z = cz + runs[r, 1]
+        if y < 0 or z < 0 or y >= ny or z >= nz:
             continue
-        cx0 = max(cxi + runs[r, 2], 0)
-        cx1 = min(cxi + runs[r, 3], nx - 1)
-        if cx0 > cx1:
+        x0 = max(cx + runs[r, 2], 0)
+        x1 = min(cx + runs[r, 3], nx - 1)
+        if x0 > x1:
             continue
-        base = (cz * ny + cy) * nx
-        j0 = cell_start[base + cx0]
-        j1 = cell_start[base + cx1 + 1]
-        if m + (j1 - j0) > rows.size:
-            raise ValueError("neighbour buffer too small: duplicate cell offsets?")
+        base = (z * ny + y) * nx
+        j0 = cell_start[base + x0]
+        j1 = cell_start[base + x1 + 1]
+        if nc + (j1 - j0) > cand_row.size:
+            raise ValueError("neighbour candidates overflow: repeated cell offsets")
         for j in range(j0, j1):
-            dx = xi - pos[j, 0]
-            dy = yi - pos[j, 1]
-            dz = zi - pos[j, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            rows[m] = j
-            dist2[m] = r2
-            m += not (r2 >= cut2)
+            cand_row[nc] = j
+            cand_pos[0, nc] = pos[j, 0]
+            cand_pos[1, nc] = pos[j, 1]
+            cand_pos[2, nc] = pos[j, 2]
+            nc += 1
+    return nc
+
+
+@njit(cache=True, error_model="numpy")
+def select_within(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, dist2):
+    """Candidates with not r^2 >= cut2, in candidate order: ``rows[:m]``, ``dist2[:m]``.
+
+    r^2 = dx*dx + dy*dy + dz*dz with d = x_i - x_j, the loops' exact
+    expression.  Branch-free: every candidate is written and kept by advancing
+    m, so the unpredictable inside/outside test costs no misprediction.
+    """
+    # r^2 of every candidate first (a loop the compiler vectorises), then the
+    # branch-free compaction
+    for k in range(nc):
+        dx = xi - cand_pos[0, k]
+        dy = yi - cand_pos[1, k]
+        dz = zi - cand_pos[2, k]
+        dist2[k] = dx * dx + dy * dy + dz * dz
+    m = 0
+    for k in range(nc):
+        r2 = dist2[k]
+        rows[m] = cand_row[k]
+        dist2[m] = r2
+        m += not (r2 >= cut2)
     return m

@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from psph.kernels import kernel_f
+from psph.kernels import CUBIC, GASPHER, GAUSSIAN, kernel_f
+from psph.neighbours import cell_candidates, offset_runs, select_within
 
 NO_VISCOSITY, MONAGHAN, PRESSURE_MULTIPLIED = 0, 1, 2
 
@@ -51,7 +52,7 @@ def _pair_terms(av, alpha, beta, xi2, hi, pi_r, pj_r, ci, cj, rhoi, rhoj, vdotx,
     return pi_r + pj_r + visc, pi_r + 0.5 * visc, abs(mu)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def hydro_forces(targets, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_start, dims,
                  offsets, code, dim, norm, support, av, alpha, beta, xi):
     """Accelerations, du/dt and signal speeds of the sorted rows ``targets``.
@@ -59,51 +60,109 @@ def hydro_forces(targets, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_sta
     ``xi`` is the softening of mu in units of h (xi^2 = (xi h)^2 << h^2).
     The signal speed is c_i + 1.2 (alpha c_i + beta max_j |mu_ij|), the
     Courant speed of Monaghan (1992).
+
+    Dispatches once per call to a copy of the loop specialised to the kernel
+    and dimension; every copy sums in the plain cell-by-cell order (offset
+    order, ids ascending within a cell) with the same floating-point
+    operations, so the results are bitwise the same whatever the copy.
+    """
+    if code == GASPHER:
+        if dim == 3:
+            return _hydro_loop(GASPHER, 3, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+        if dim == 2:
+            return _hydro_loop(GASPHER, 2, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+    elif code == GAUSSIAN:
+        if dim == 3:
+            return _hydro_loop(GAUSSIAN, 3, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+        if dim == 2:
+            return _hydro_loop(GAUSSIAN, 2, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+    elif code == CUBIC:
+        if dim == 3:
+            return _hydro_loop(CUBIC, 3, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+        if dim == 2:
+            return _hydro_loop(CUBIC, 2, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+    # 1D (all kernels) and anything else: the generic loop
+    return _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
+                       cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+
+
+@njit(inline="always", error_model="numpy")
+def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_start,
+                dims, offsets, norm, support, av, alpha, beta, xi):
+    """The force loop; inlined into :func:`hydro_forces` once per (code, dim).
+
+    Candidates come from the target's cell list and are selected branch-free
+    (:mod:`psph.neighbours`); p / rho^2 is computed once per particle with
+    the expression the pair loop used, so its bits are unchanged.
     """
     n = targets.size
     acc = np.zeros((n, 3))
     dudt = np.zeros(n)
     vsig = np.zeros(n)
+    npart = pos.shape[0]
+    p_over_rho2 = np.empty(npart)
+    for j in range(npart):
+        p_over_rho2[j] = pres[j] / (rho[j] * rho[j])
+    runs = offset_runs(offsets)
+    cand_row = np.empty(npart, dtype=np.int64)
+    cand_pos = np.empty((3, npart))
+    rows = np.empty(npart, dtype=np.int64)
+    dist2 = np.empty(npart)
+    nc = 0
+    last = (-1, -1, -1)
     for t in range(n):
         i = targets[t]
+        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
+        if cell != last:
+            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
+                                 cand_row, cand_pos)
+            last = cell
         hi = h[i]
         cut2 = (support * hi) * (support * hi)
         xi2 = (xi * hi) * (xi * hi)
-        pi_r = pres[i] / (rho[i] * rho[i])
+        pi_r = p_over_rho2[i]
+        px = pos[i, 0]
+        py = pos[i, 1]
+        pz = pos[i, 2]
+        vx = vel[i, 0]
+        vy = vel[i, 1]
+        vz = vel[i, 2]
+        ci = cs[i]
+        rhoi = rho[i]
+        m = select_within(px, py, pz, cut2, nc, cand_row, cand_pos, rows, dist2)
         ax = 0.0
         ay = 0.0
         az = 0.0
         du = 0.0
         mumax = 0.0
-        for o in range(offsets.shape[0]):
-            cx = cell_coord[i, 0] + offsets[o, 0]
-            cy = cell_coord[i, 1] + offsets[o, 1]
-            cz = cell_coord[i, 2] + offsets[o, 2]
-            if cx < 0 or cy < 0 or cz < 0 or cx >= dims[0] or cy >= dims[1] or cz >= dims[2]:
+        for k in range(m):
+            r2 = dist2[k]
+            if r2 == 0.0:
                 continue
-            c = (cz * dims[1] + cy) * dims[0] + cx
-            for j in range(cell_start[c], cell_start[c + 1]):
-                dx = pos[i, 0] - pos[j, 0]
-                dy = pos[i, 1] - pos[j, 1]
-                dz = pos[i, 2] - pos[j, 2]
-                r2 = dx * dx + dy * dy + dz * dz
-                if r2 >= cut2 or r2 == 0.0:
-                    continue
-                f = kernel_f(code, dim, r2, hi, norm, support)
-                dvx = vel[i, 0] - vel[j, 0]
-                dvy = vel[i, 1] - vel[j, 1]
-                dvz = vel[i, 2] - vel[j, 2]
-                vdotx = dvx * dx + dvy * dy + dvz * dz
-                pj_r = pres[j] / (rho[j] * rho[j])
-                fmom, fen, mu = _pair_terms(av, alpha, beta, xi2, hi, pi_r, pj_r, cs[i], cs[j],
-                                            rho[i], rho[j], vdotx, r2)
-                s = mass[j] * fmom * f
-                ax -= s * dx
-                ay -= s * dy
-                az -= s * dz
-                du += mass[j] * fen * f * vdotx
-                if mu > mumax:
-                    mumax = mu
+            j = rows[k]
+            dx = px - pos[j, 0]
+            dy = py - pos[j, 1]
+            dz = pz - pos[j, 2]
+            f = kernel_f(code, dim, r2, hi, norm, support)
+            dvx = vx - vel[j, 0]
+            dvy = vy - vel[j, 1]
+            dvz = vz - vel[j, 2]
+            vdotx = dvx * dx + dvy * dy + dvz * dz
+            fmom, fen, mu = _pair_terms(av, alpha, beta, xi2, hi, pi_r, p_over_rho2[j], ci,
+                                        cs[j], rhoi, rho[j], vdotx, r2)
+            s = mass[j] * fmom * f
+            ax -= s * dx
+            ay -= s * dy
+            az -= s * dz
+            du += mass[j] * fen * f * vdotx
+            if mu > mumax:
+                mumax = mu
         acc[t, 0] = ax
         acc[t, 1] = ay
         acc[t, 2] = az
