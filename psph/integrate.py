@@ -20,9 +20,9 @@ def _kick(sim, dt_half):
     move = ~s["fixed"]
     acc = s["acceleration"]
     s["velocity"][move] += acc[move] * dt_half
-    if (~move).any():
-        m = s["mass"][~move]
-        sim.wall_impulse += sim.domain.sum((m[:, None] * acc[~move]).sum(axis=0) * dt_half)
+    # every rank takes part in the reduction, with or without wall particles
+    m = s["mass"][~move]
+    sim.wall_impulse += sim.domain.sum((m[:, None] * acc[~move]).sum(axis=0) * dt_half)
     s["internal_energy"] += s["du_dt"] * dt_half
 
 

@@ -84,8 +84,10 @@ class MPIDomain:
         self._ghost_rows = None  # (send_indices, send_counts, recv_counts) of exchange 1
         self.rebalances = 0
         self.last_imbalance = 1.0
-        #: seconds spent in communication calls, for the benchmarks
+        #: seconds in decomposition, migration and ghost exchanges (selection,
+        #: packing and MPI calls), and in the MPI calls of those alone (benchmarks)
         self.comm_seconds = 0.0
+        self.mpi_seconds = 0.0
         self.ghost_count = 0
 
     @classmethod
@@ -151,7 +153,8 @@ class MPIDomain:
         if self.tree is None:
             self.decompose(store["position"], np.ones(store.n))
         elif self.layout != "single":
-            cost = store["neighbours"].astype(np.float64) + 1.0
+            cost = store["neighbours"].astype(np.float64) + 1.0 if store.has("neighbours") \
+                else np.ones(store.n)
             t0 = MPI.Wtime()
             self.last_imbalance = load_imbalance(self.comm, float(cost.sum()))
             self.comm_seconds += MPI.Wtime() - t0
@@ -187,12 +190,16 @@ class MPIDomain:
     def sum(self, x):
         a = np.ascontiguousarray(x, dtype=float)
         out = np.empty_like(a)
+        t0 = MPI.Wtime()
         self.comm.Allreduce(a, out, op=MPI.SUM)
+        self.mpi_seconds += MPI.Wtime() - t0
         return out
 
     def min(self, x: float) -> float:
         out = np.empty(1)
+        t0 = MPI.Wtime()
         self.comm.Allreduce(np.array([float(x)]), out, op=MPI.MIN)
+        self.mpi_seconds += MPI.Wtime() - t0
         return float(out[0])
 
     def max(self, x: float) -> float:
@@ -248,8 +255,10 @@ class MPIDomain:
         recv = np.empty((m, width), dtype=np.uint8)
         sn = np.asarray(send_counts, dtype=np.int64) * width
         rn = np.asarray(recv_counts, dtype=np.int64) * width
+        t0 = MPI.Wtime()
         self.comm.Alltoallv([packed, (sn, _displs(sn)), MPI.BYTE],
                             [recv, (rn, _displs(rn)), MPI.BYTE])
+        self.mpi_seconds += MPI.Wtime() - t0
         out = {}
         c = 0
         for k, dtype, tail, w in layout:
