@@ -59,8 +59,47 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+class _EarlyStop:
+    """Remembers SIGTERM/SIGUSR1 arriving while psph starts up (imports, setup);
+    the run loop's own handlers take the pending signal over (psph.run)."""
+
+    signum = 0
+
+    def __call__(self, signum, frame):
+        self.signum = signum
+
+
+def _catch_stop_signals_early():
+    import signal
+
+    early = _EarlyStop()
+    old = {}
+    for s in (signal.SIGTERM, signal.SIGUSR1):
+        try:
+            if signal.getsignal(s) == signal.SIG_DFL:
+                old[s] = signal.signal(s, early)
+        except ValueError:  # not the main thread (psph.cli.main called from a thread)
+            pass
+    return old
+
+
+def _restore_signals(old):
+    import signal
+
+    for s, h in old.items():
+        signal.signal(s, h)
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    old = _catch_stop_signals_early() if args.command in ("run", "resume") else {}
+    try:
+        return _main(args)
+    finally:
+        _restore_signals(old)
+
+
+def _main(args) -> int:
     from psph.io.checkpoint import CheckpointError
     from psph.io.snapshot import SnapshotError
     from psph.run import OutputError

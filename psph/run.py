@@ -107,7 +107,9 @@ class _StopRequest:
             try:
                 self._old[s] = signal.signal(s, self._handle)
             except ValueError:  # not the main thread: no handlers, no signals
-                pass
+                continue
+            # a signal caught by the CLI while it was still starting up (imports, setup)
+            self.signum = self.signum or getattr(self._old[s], "signum", 0)
         return self
 
     def _handle(self, signum, frame):
@@ -135,6 +137,7 @@ def run_scene(scene, out_dir: str, steps: int | None = None, end_time: float | N
     stats = StatisticsMonitor(os.path.join(out_dir, "statistics.csv"),
                               scene.scene.statistics_every, rank)
     ckpt = CheckpointWriter.for_scene(scene, out_dir, rank)
+    _mark_finished(out_dir, rank, None)
     snaps.write(sim)
     stats.record(sim)
     return _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
@@ -208,16 +211,39 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
     t_end = ck.end_time if end_time is None else float(end_time)
     snaps = SnapshotWriter(out_dir, scene.scene.snapshot_interval, sim.time)
     snaps.restore(ck.handlers.get("snapshots", {"index": 0, "next_time": sim.time}))
+    if snaps.due(sim) and sim.time < t_end * (1 - 1e-12) and (steps is None or ck.step < steps):
+        # the run stopped at its end time, on an output time: its last snapshot is the
+        # one a longer run writes here, so going further starts with the next one
+        snaps.index += 1
+        snaps.next_time = snaps._after(sim.time)
     stats = StatisticsMonitor(os.path.join(out_dir, "statistics.csv"),
                               scene.scene.statistics_every, rank, append=True)
     stats.restore(ck.handlers.get("statistics", {}), step=ck.step)
     ckpt = CheckpointWriter.for_scene(scene, out_dir, rank)
     ckpt.last_step = ck.step
+    _mark_finished(out_dir, rank, None)
     if rank == 0:
         print(f"psph: resuming {scene.name!r} from {path} (step {ck.step}, t = {ck.time:.6g}, "
               f"{ck.n_total} particles, written on {ck.nranks} rank(s)) on {size} rank(s)",
               file=stream)
     return _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
+
+
+#: written to the run directory when a run reaches its end (batch scripts stop resubmitting)
+FINISHED = "finished"
+
+
+def _mark_finished(out_dir, rank, sim):
+    """Write ``out_dir/finished`` (step and time) at the end; remove it when (re)starting."""
+    if rank != 0:
+        return
+    p = os.path.join(out_dir, FINISHED)
+    if sim is None:
+        if os.path.exists(p):
+            os.remove(p)
+    else:
+        with open(p, "w") as f:
+            f.write(f"step {sim.step_count} time {sim.time!r}\n")
 
 
 def _barrier(domain):
@@ -235,10 +261,14 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
     start_step = sim.step_count
     row = stats.rows[-1] if stats.rows else None
     interrupted = ""
+    # tests: rank 0 signals itself at this step, as a batch system's pre-timeout signal would
+    test_stop = int(os.environ.get("PSPH_TEST_SIGNAL_AT_STEP", "-1"))
     with _StopRequest() as stop:
         while sim.time < t_end * (1 - 1e-12) and (steps is None or sim.step_count < steps):
             limit = min(t_end, snaps.time_limit()) - sim.time
             sim.step(limit)
+            if sim.step_count == test_stop and rank == 0:
+                os.kill(os.getpid(), signal.SIGUSR1)
             if stats.due(sim):
                 row = stats.record(sim)
             if snaps.due(sim) and sim.time < t_end * (1 - 1e-12):
@@ -258,6 +288,7 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
             if stats.last_step != sim.step_count:
                 row = stats.record(sim)
             snaps.write(sim)
+            _mark_finished(out_dir, rank, sim)
     if row is None:  # interrupted before the first line of a resumed run
         row = {"energy_error": float("nan"), "momentum_error": float("nan"), "n": sim.store.n,
                "energy_error_rate": float("nan")}

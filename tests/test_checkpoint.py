@@ -8,7 +8,6 @@ import os
 import shutil
 
 import h5py
-import numpy as np
 import pytest
 
 from psph.cli import main
@@ -156,12 +155,16 @@ def test_resume_skips_a_damaged_newest_checkpoint(checkpointed_run, tmp_path, ca
 
 
 def test_resume_of_a_finished_run_can_go_further_in_time(tmp_path):
-    sc = scene_of("sod", tmp_path, "scene.end_time=0.5")
+    # a straight run lands on the snapshot time 0.5 exactly as the shorter run lands on its end
+    sc = scene_of("sod", tmp_path, "scene.end_time=0.5", "scene.snapshot_interval=0.5")
     straight, split = str(tmp_path / "a"), str(tmp_path / "b")
     run_scene(sc, straight, end_time=1.0, progress=False)
     run_scene(sc, split, progress=False)
     resume_run(split, end_time=1.0, progress=False)
     assert_same_state(final_checkpoint(straight), final_checkpoint(split))
+    for f in ("snapshot_0001.h5", "snapshot_0002.h5"):
+        assert snapshot_bytes(os.path.join(straight, f)) == snapshot_bytes(os.path.join(split, f))
+    assert not os.path.exists(os.path.join(split, "snapshot_0003.h5"))
 
 
 def test_a_run_directory_with_checkpoints_is_not_overwritten_silently(tmp_path):

@@ -144,7 +144,8 @@ def _write_meta(f, sim, n_total, nranks, end_time, handlers) -> None:
     code.attrs["format"] = FORMAT
 
 
-def write_checkpoint(path: str, sim, handlers: dict | None = None, end_time=None) -> str:
+def write_checkpoint(path: str, sim, handlers: dict | None = None, end_time=None,
+                     method: str = "auto") -> str:
     """Write ``sim``'s full state to ``path`` (collective under MPI); returns ``path``.
 
     Parameters
@@ -156,12 +157,15 @@ def write_checkpoint(path: str, sim, handlers: dict | None = None, end_time=None
         name -> object with ``state() -> dict`` (scalars or arrays).
     end_time : float, optional
         The run's end time (default: the scene's).
+    method : {"auto", "mpio", "turns"}, default "auto"
+        Under MPI: collective writes with h5py's ``mpio`` driver ("auto" when
+        h5py has MPI support), or ranks writing their rows in turn (the fallback).
     """
     comm = _comm_of(sim.domain)
     rank = 0 if comm is None else comm.Get_rank()
     nranks = 1 if comm is None else comm.Get_size()
     store = sim.store
-    names = store.field_names
+    names = sorted(store.field_names)  # the same order on every rank
     counts = [store.n] if comm is None else comm.allgather(store.n)
     n_total = int(sum(counts))
     offset = int(sum(counts[:rank]))
@@ -181,15 +185,20 @@ def write_checkpoint(path: str, sim, handlers: dict | None = None, end_time=None
             if a.shape[0]:
                 f["Particles"][name][offset:offset + a.shape[0]] = a
 
+    if method == "auto":
+        method = "mpio" if h5py.get_config().mpi else "turns"
     if comm is None:
         with h5py.File(tmp, "w") as f:
             create(f)
             _test_pause("checkpoint")
             fill(f)
-    elif h5py.get_config().mpi:
+    elif method == "mpio":
+        from psph.io.parallel import _write_collective
+
         with h5py.File(tmp, "w", driver="mpio", comm=comm) as f:
             create(f)
-            fill(f)
+            for name in names:  # the same order on every rank: the collective calls pair up
+                _write_collective(f["Particles"][name], store.active(name), offset)
     else:
         # no parallel HDF5: rank 0 lays the file out, then ranks write their rows in turn
         if rank == 0:

@@ -1,23 +1,70 @@
-"""``psph info FILE``: a short summary of a snapshot."""
+"""``psph info FILE``: a short summary of a snapshot or a checkpoint."""
 from __future__ import annotations
 
+import h5py
 import numpy as np
 
 from psph.io.snapshot import read_snapshot
 
 
 def snapshot_info(path) -> str:
+    """Time, particle count, fields with their ranges, the scene (snapshot or checkpoint)."""
+    if _is_checkpoint(path):
+        return checkpoint_info(path)
     snap = read_snapshot(path)
     lines = [f"{path}: {snap.code} {snap.version} snapshot, {snap.dimension}D",
              f"  time {snap.time:.6g}, step {snap.step}, {snap.n_particles} particles, "
              f"box {np.array2string(snap.box_size, precision=4)}"]
-    for k, v in snap.fields.items():
-        lines.append(f"  {k:18s} {str(v.dtype):8s} {str(v.shape):14s} "
-                     f"min {np.min(v):.4g} max {np.max(v):.4g}" if v.size else f"  {k} (empty)")
-    sc = snap.scene
-    if sc:
-        s = sc.get("scene", {})
-        k = sc.get("kernel", {})
-        lines.append(f"  scene {s.get('name')!r}: kernel {k.get('type')} h = {k.get('h')}, "
-                     f"setup {sc.get('setup', {}).get('kind')}, end time {s.get('end_time')}")
+    lines += _field_lines(snap.fields)
+    lines += _scene_lines(snap.scene)
     return "\n".join(lines)
+
+
+def checkpoint_info(path) -> str:
+    from psph.io.checkpoint import CheckpointError, read_checkpoint, verify_checkpoint
+
+    try:
+        verify_checkpoint(path)
+        status = "valid (SHA-256 matches)"
+    except CheckpointError as exc:
+        status = f"NOT VALID: {exc}"
+    ck = read_checkpoint(path, verify=False)
+    lines = [f"{path}: psph {ck.version} checkpoint, {status}",
+             f"  time {ck.time:.17g}, step {ck.step}, dt {ck.dt:.17g}, {ck.n_total} particles, "
+             f"written on {ck.nranks} rank(s), end time {ck.end_time:g}",
+             f"  handlers: " + "; ".join(f"{k} {v}" for k, v in ck.handlers.items())]
+    if ck.counters:
+        lines.append("  counters: " + ", ".join(f"{k} = {v}" for k, v in ck.counters.items()))
+    lines += _field_lines(ck.arrays)
+    import tomllib
+    lines += _scene_lines(tomllib.loads(ck.scene_text))
+    return "\n".join(lines)
+
+
+def _is_checkpoint(path) -> bool:
+    try:
+        with h5py.File(path, "r") as f:
+            return "State" in f and "Particles" in f
+    except OSError:
+        return False
+
+
+def _field_lines(fields) -> list:
+    out = []
+    for k, v in fields.items():
+        if v.size:
+            out.append(f"  {k:18s} {str(v.dtype):8s} {str(v.shape):14s} "
+                       f"min {np.min(v):.4g} max {np.max(v):.4g}")
+        else:
+            out.append(f"  {k} (empty)")
+    return out
+
+
+def _scene_lines(sc) -> list:
+    if not sc:
+        return []
+    s = sc.get("scene", {})
+    k = sc.get("kernel", {})
+    return [f"  scene {s.get('name')!r}: {s.get('dimension')}D, kernel {k.get('type')} "
+            f"h = {k.get('h')}, setup {sc.get('setup', {}).get('kind')}, "
+            f"end time {s.get('end_time')}"]
