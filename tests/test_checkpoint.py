@@ -18,23 +18,9 @@ from psph.scene import load_scene
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-LATTICE = """
-[scene]
-name = "lattice2d"
-dimension = 2
-end_time = 1000.0
-statistics_every = 5
-[kernel]
-type = "cubic"
-h = 0.08
-[boundaries]
-periodic = ["x", "y"]
-[setup]
-kind = "lattice"
-n_per_axis = 12
-jitter = 0.3
-velocity = [0.3, -0.2, 0.0]
-"""
+# a small periodic 2D gas shared by the checkpoint tests
+with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "scenes", "lattice2d.toml")) as _f:
+    LATTICE = _f.read()
 
 
 def scene_of(kind, tmp_path, *overrides):

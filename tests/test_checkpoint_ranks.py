@@ -17,23 +17,9 @@ from psph.io.checkpoint import list_checkpoints, read_checkpoint
 MPIRUN = shutil.which("mpirun")
 pytestmark = pytest.mark.skipif(MPIRUN is None, reason="no mpirun")
 
-LATTICE = """
-[scene]
-name = "lattice2d"
-dimension = 2
-end_time = 1000.0
-statistics_every = 5
-[kernel]
-type = "cubic"
-h = 0.08
-[boundaries]
-periodic = ["x", "y"]
-[setup]
-kind = "lattice"
-n_per_axis = 12
-jitter = 0.3
-velocity = [0.3, -0.2, 0.0]
-"""
+# a small periodic 2D gas shared by the checkpoint tests
+with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "scenes", "lattice2d.toml")) as _f:
+    LATTICE = _f.read()
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
            OMPI_MCA_rmaps_base_oversubscribe="1")
 
