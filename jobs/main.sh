@@ -5,7 +5,7 @@
 #
 #   bash jobs/main.sh
 #
-# Output: runs/sod_a_<kernel>/ (snapshots, statistics.csv, scene.toml) and
+# Output: runs/sod_a_<kernel>/ and runs/sod_a_gasper_volume/ (snapshots, statistics.csv, scene.toml) and
 # runs/sod_a_<kernel>/snapshot_0001_compare.png
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -16,3 +16,6 @@ for kernel in gasper cubic gaussian; do
   "$psph" run jobs/sod_a.toml --preset resolved --set kernel.type="$kernel" --out "runs/sod_a_$kernel" --overwrite
   "$psph" compare "runs/sod_a_$kernel/snapshot_0001.h5"
 done
+# GASPHER with the self-consistent self term (docs/method.md, docs/accuracy.md)
+"$psph" run jobs/sod_a.toml --preset resolved --set kernel.self_term=volume --out runs/sod_a_gasper_volume --overwrite
+"$psph" compare runs/sod_a_gasper_volume/snapshot_0001.h5
