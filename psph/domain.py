@@ -14,6 +14,18 @@ import numpy as np
 from psph.decomposition.ghosts import ghost_candidates
 
 
+def wrap_periodic(pos: np.ndarray, box_lo, period, periodic) -> None:
+    """Put positions on the periodic axes back into [lo, lo + L), in place."""
+    for a in np.flatnonzero(periodic):
+        lo, L = box_lo[a], period[a]
+        x = pos[:, a]
+        out = (x < lo) | (x >= lo + L)
+        if out.any():
+            x[out] = lo + np.mod(x[out] - lo, L)
+            # mod can round up to exactly L
+            x[x >= lo + L] = lo
+
+
 class SerialDomain:
     """One process owns every particle; ghosts are periodic images.
 
@@ -39,14 +51,7 @@ class SerialDomain:
 
     def wrap(self, pos: np.ndarray) -> None:
         """Put positions on periodic axes back into [lo, hi)."""
-        for a in np.flatnonzero(self.periodic):
-            lo, L = self.box_lo[a], self.period[a]
-            x = pos[:, a]
-            out = (x < lo) | (x >= lo + L)
-            if out.any():
-                x[out] = lo + np.mod(x[out] - lo, L)
-                # mod can round up to exactly L
-                x[x >= lo + L] = lo
+        wrap_periodic(pos, self.box_lo, self.period, self.periodic)
 
     def ghost_import(self, fields: dict, cutoff: float) -> dict:
         """Ghost copies of the owned fields (positions shifted by the period)."""

@@ -56,6 +56,15 @@ class ParticleStore:
         for name in fields:
             self.add_field(name)
 
+    @classmethod
+    def from_arrays(cls, arrays: dict, fields=BASE_FIELDS) -> "ParticleStore":
+        """A store holding copies of ``arrays`` (field name -> rows)."""
+        store = cls(len(arrays["ids"]), fields)
+        for name, a in arrays.items():
+            store.add_field(name)
+            store[name] = a
+        return store
+
     def add_field(self, name: str) -> None:
         """Create a zero-filled field (no-op if it exists)."""
         if name in self._data:

@@ -16,10 +16,10 @@ import numpy as np
 from psph import integrate
 from psph.kernels import get_kernel
 from psph.neighbours import build_cell_grid
-from psph.particles import BASE_FIELDS, ParticleStore
+from psph.particles import ParticleStore
 from psph.physics.density import density_sum, volume_self_term
 from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
-from psph.physics.hydro import AV_FORMS, NO_VISCOSITY, hydro_forces
+from psph.physics.hydro import AV_FORMS, hydro_forces
 from psph.setups import build_initial_conditions
 
 
@@ -123,7 +123,7 @@ class Simulation:
                 periodic = [a in scene.boundaries.periodic for a in ("x", "y", "z")]
                 domain = SerialDomain(ic.box_lo, ic.box_hi, periodic, self.dim)
             store = domain.scatter_initial(ic) if hasattr(domain, "scatter_initial") else \
-                _store_from_arrays(ic.arrays)
+                ParticleStore.from_arrays(ic.arrays)
         elif domain is not None and hasattr(domain, "distribute"):
             # a given store (resume) may be in any layout: the MPI domain
             # decomposes it and moves each particle to its owner
@@ -244,10 +244,3 @@ class Simulation:
         out["momentum_scale"] = g[7:10]
         return out
 
-
-def _store_from_arrays(arrays: dict) -> ParticleStore:
-    n = len(arrays["ids"])
-    store = ParticleStore(n, BASE_FIELDS)
-    for k, v in arrays.items():
-        store[k] = v
-    return store

@@ -33,7 +33,8 @@ from mpi4py import MPI
 
 from psph.decomposition.ghosts import ghost_exchange_plan
 from psph.decomposition.orb import OrbTree, load_imbalance, orb_decompose
-from psph.particles import BASE_FIELDS, ParticleStore
+from psph.domain import wrap_periodic
+from psph.particles import ParticleStore
 
 #: relative widening of the ghost cutoff (see the module docstring)
 GHOST_MARGIN = 1e-9
@@ -126,7 +127,7 @@ class MPIDomain:
         else:  # "root"/"single": rank 0 holds everything before the first decomposition
             mine = slice(0, n if self.rank == 0 else 0)
         share = {k: np.asarray(v)[mine] for k, v in arrays.items()}
-        store = _store_from_arrays(share)
+        store = ParticleStore.from_arrays(share)
         self.decompose(store["position"], np.ones(store.n))
         self._send_to_owners(store)
         return store
@@ -140,13 +141,7 @@ class MPIDomain:
     # -- the step loop's interface -----------------------------------------
     def wrap(self, pos: np.ndarray) -> None:
         """Put positions on periodic axes back into [lo, hi) (as the serial domain)."""
-        for a in np.flatnonzero(self.periodic):
-            lo, L = self.box_lo[a], self.period[a]
-            x = pos[:, a]
-            out = (x < lo) | (x >= lo + L)
-            if out.any():
-                x[out] = lo + np.mod(x[out] - lo, L)
-                x[x >= lo + L] = lo
+        wrap_periodic(pos, self.box_lo, self.period, self.periodic)
 
     def migrate(self, store) -> None:
         """Rebalance when the cost is too uneven, then send particles to their owners."""
@@ -271,13 +266,6 @@ class MPIDomain:
 def _displs(counts):
     return np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int64)
 
-
-def _store_from_arrays(arrays: dict) -> ParticleStore:
-    n = len(arrays["ids"])
-    store = ParticleStore(n, BASE_FIELDS)
-    for k, v in arrays.items():
-        store[k] = v
-    return store
 
 
 def _single_owner_tree(lo, hi, nranks) -> OrbTree:

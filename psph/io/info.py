@@ -32,7 +32,7 @@ def checkpoint_info(path) -> str:
     lines = [f"{path}: psph {ck.version} checkpoint, {status}",
              f"  time {ck.time:.17g}, step {ck.step}, dt {ck.dt:.17g}, {ck.n_total} particles, "
              f"written on {ck.nranks} rank(s), end time {ck.end_time:g}",
-             f"  handlers: " + "; ".join(f"{k} {v}" for k, v in ck.handlers.items())]
+             "  handlers: " + "; ".join(f"{k} {v}" for k, v in ck.handlers.items())]
     if ck.counters:
         lines.append("  counters: " + ", ".join(f"{k} = {v}" for k, v in ck.counters.items()))
     lines += _field_lines(ck.arrays)
