@@ -10,17 +10,30 @@ import numpy as np
 
 from psph.scene import NUMBER, Key, non_negative, positive
 
+#: the two gas states at rest, shared with the 3D tube
+STATE_KEYS = {
+    "rho_left": Key(NUMBER, check=positive),
+    "rho_right": Key(NUMBER, check=positive),
+    "u_left": Key(NUMBER, check=positive, doc="specific internal energy, left"),
+    "u_right": Key(NUMBER, check=positive, doc="specific internal energy, right"),
+}
+
 SCHEMA = {
     "x_min": Key(NUMBER, 0.0),
     "x_max": Key(NUMBER, 100.0),
     "n_particles": Key(int, 2001, positive),
     "x_interface": Key(NUMBER, 50.0),
-    "rho_left": Key(NUMBER, check=positive),
-    "rho_right": Key(NUMBER, check=positive),
-    "u_left": Key(NUMBER, check=positive, doc="specific internal energy, left"),
-    "u_right": Key(NUMBER, check=positive, doc="specific internal energy, right"),
+    **STATE_KEYS,
     "n_fixed": Key(int, 5, non_negative, doc="fixed wall particles at each end"),
 }
+
+
+def check_interface(s: dict):
+    """The diaphragm must lie inside the tube (error text or None)."""
+    if not s["x_min"] < s["x_interface"] < s["x_max"]:
+        return (f"x_interface = {s['x_interface']} must lie inside (x_min, x_max) = "
+                f"({s['x_min']}, {s['x_max']})")
+    return None
 
 
 def check(d: dict):
@@ -28,9 +41,9 @@ def check(d: dict):
     if d["scene"]["dimension"] != 1:
         return (f"kind 'shock_tube' is one-dimensional: set [scene] dimension = 1 "
                 f"(got {d['scene']['dimension']})")
-    if not s["x_min"] < s["x_interface"] < s["x_max"]:
-        return (f"x_interface = {s['x_interface']} must lie inside (x_min, x_max) = "
-                f"({s['x_min']}, {s['x_max']})")
+    msg = check_interface(s)
+    if msg:
+        return msg
     if s["n_particles"] < 2 * s["n_fixed"] + 4:
         return f"n_particles = {s['n_particles']} leaves fewer than 4 moving particles"
     return None

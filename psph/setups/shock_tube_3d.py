@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from psph.scene import NUMBER, Key, non_negative, positive
+from psph.setups.shock_tube import STATE_KEYS, check_interface
 
 SCHEMA = {
     "x_min": Key(NUMBER, 0.0),
@@ -19,10 +20,7 @@ SCHEMA = {
     "n_x": Key(int, 210, positive, doc="lattice layers along x (walls included)"),
     "n_cross": Key(int, 10, positive, doc="lattice points per cross-section axis"),
     "x_interface": Key(NUMBER, 1.0),
-    "rho_left": Key(NUMBER, check=positive),
-    "rho_right": Key(NUMBER, check=positive),
-    "u_left": Key(NUMBER, check=positive, doc="specific internal energy, left"),
-    "u_right": Key(NUMBER, check=positive, doc="specific internal energy, right"),
+    **STATE_KEYS,
     "n_wall": Key(int, 5, non_negative, doc="fixed wall layers at each x end"),
 }
 
@@ -32,9 +30,9 @@ def check(d: dict):
     if d["scene"]["dimension"] != 3:
         return (f"kind 'shock_tube_3d' is three-dimensional: set [scene] dimension = 3 "
                 f"(got {d['scene']['dimension']})")
-    if not s["x_min"] < s["x_interface"] < s["x_max"]:
-        return (f"x_interface = {s['x_interface']} must lie inside (x_min, x_max) = "
-                f"({s['x_min']}, {s['x_max']})")
+    msg = check_interface(s)
+    if msg:
+        return msg
     if s["n_x"] < 2 * s["n_wall"] + 4:
         return f"n_x = {s['n_x']} leaves fewer than 4 moving layers"
     if sorted(d["boundaries"]["periodic"]) != ["y", "z"]:
