@@ -18,3 +18,13 @@ psph_next_action() {
     echo run
   fi
 }
+
+# psph_command ACTION SCENE RUN_DIR: the psph arguments for an action, in the array PSPH_CMD
+psph_command() {
+  case $1 in
+    run) PSPH_CMD=(run "$2" --out "$3" --quiet) ;;
+    restart) PSPH_CMD=(run "$2" --out "$3" --overwrite --quiet) ;;
+    resume) PSPH_CMD=(resume "$3" --quiet) ;;
+    *) echo "psph_command: unknown action '$1'" >&2; return 1 ;;
+  esac
+}

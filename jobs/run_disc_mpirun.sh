@@ -33,15 +33,11 @@ source "$here/resume_decision.sh"
 for ((segment = 1; segment <= MAX_SEGMENTS; segment++)); do
   action=$(psph_next_action "$RUN_DIR")
   echo "[psph job] segment $segment: $action ($RUN_DIR)"
-  case $action in
-    done) exit 0 ;;
-    run) cmd=(run "$SCENE" --out "$RUN_DIR" --quiet) ;;
-    restart) cmd=(run "$SCENE" --out "$RUN_DIR" --overwrite --quiet) ;;
-    resume) cmd=(resume "$RUN_DIR" --quiet) ;;
-  esac
+  [ "$action" = done ] && exit 0
+  psph_command "$action" "$SCENE" "$RUN_DIR"
   # shellcheck disable=SC2086
   timeout --preserve-status --signal=USR1 --kill-after="$GRACE" "$SEGMENT" \
-    $MPIRUN -n "$NP" ${MPIRUN_ARGS:-} $PSPH "${cmd[@]}" ${PSPH_ARGS:-}
+    $MPIRUN -n "$NP" ${MPIRUN_ARGS:-} $PSPH "${PSPH_CMD[@]}" ${PSPH_ARGS:-}
 done
 echo "[psph job] stopped after $MAX_SEGMENTS segments without finishing" >&2
 exit 1

@@ -34,16 +34,12 @@ source jobs/resume_decision.sh
 
 action=$(psph_next_action "$RUN_DIR")
 echo "[psph job ${SLURM_JOB_ID:-?}] $action ($RUN_DIR)"
-case $action in
-  done) exit 0 ;;
-  run) cmd=(run "$SCENE" --out "$RUN_DIR" --quiet) ;;
-  restart) cmd=(run "$SCENE" --out "$RUN_DIR" --overwrite --quiet) ;;
-  resume) cmd=(resume "$RUN_DIR" --quiet) ;;
-esac
+[ "$action" = done ] && exit 0
+psph_command "$action" "$SCENE" "$RUN_DIR"
 
 # the job step runs in the background so that this shell can take SIGUSR1 and pass it on
 # shellcheck disable=SC2086
-$LAUNCH $PSPH "${cmd[@]}" ${PSPH_ARGS:-} &
+$LAUNCH $PSPH "${PSPH_CMD[@]}" ${PSPH_ARGS:-} &
 pid=$!
 trap 'echo "[psph job] wall time nearly up: checkpoint"; kill -USR1 "$pid" 2>/dev/null || true' USR1
 status=0
