@@ -31,11 +31,12 @@ def study(scene_path, ratios, kernels, factor=1, extra=()):
     dx0 = (base.setup.x_max - base.setup.x_min) / (n0 - 1)
     n = (n0 - 1) * factor + 1
     dx = dx0 / factor
-    for kernel, norm in kernels:
+    for kernel, norm, self_term in kernels:
         for ratio in ratios:
             h = ratio * dx
             sets = [f"kernel.type={kernel}", f"kernel.h={h!r}", f"setup.n_particles={n}",
-                    f"kernel.normalisation={norm}", f"setup.n_fixed={5 * factor}", *extra]
+                    f"kernel.normalisation={norm}", f"kernel.self_term={self_term}",
+                    f"setup.n_fixed={5 * factor}", *extra]
             scene = load_scene(scene_path, overrides=sets)
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()
@@ -43,12 +44,12 @@ def study(scene_path, ratios, kernels, factor=1, extra=()):
                 wall = time.perf_counter() - t0
                 _, err = compare_snapshot(s.snapshots[-1], os.path.join(tmp, "c.png"))
             shock = err.get("shock") or {}
-            row = {"kernel": kernel, "normalisation": norm, "n": n, "h_over_dx": ratio, "h": h,
+            row = {"kernel": kernel, "normalisation": norm, "self_term": self_term, "n": n, "h_over_dx": ratio, "h": h,
                    "L1_density": err["density"], "L1_internal_energy": err["internal_energy"],
                    "L1_pressure": err["pressure"], "L1_velocity": err["velocity"],
                    "shock_offset_h": shock.get("offset_h", float("nan")), "steps": s.steps, "wall_s": wall}
             rows.append(row)
-            print(f"{kernel:8s} {norm:7s} n={n:5d} h/dx={ratio:4.2f}  L1 rho {row['L1_density']:.3e}"
+            print(f"{kernel:8s} {norm:7s} {self_term:6s} n={n:5d} h/dx={ratio:4.2f}  L1 rho {row['L1_density']:.3e}"
                   f"  u {row['L1_internal_energy']:.3e}  p {row['L1_pressure']:.3e}"
                   f"  v {row['L1_velocity']:.3e}  shock {row['shock_offset_h']:+.2f} h"
                   f"  {s.steps} steps {wall:.1f} s", flush=True)
@@ -61,7 +62,8 @@ def main(argv=None):
     p.add_argument("--fine", action="store_true", help="also 4x the particles")
     p.add_argument("--ratios", type=float, nargs="+", default=[1.0, 1.2, 1.5, 2.0, 2.5, 3.0])
     a = p.parse_args(argv)
-    kernels = [("cubic", "unit"), ("gaussian", "unit"), ("gasper", "unit"), ("gasper", "printed")]
+    kernels = [("cubic", "unit", "auto"), ("gaussian", "unit", "auto"), ("gasper", "unit", "auto"),
+               ("gasper", "printed", "auto"), ("gasper", "unit", "volume")]
     rows = study(a.scene, a.ratios, kernels)
     if a.fine:
         rows += study(a.scene, a.ratios, kernels, factor=4)

@@ -202,9 +202,7 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
         # written by several ranks (rows in rank order): the order a 1-rank run keeps
         by_id = np.argsort(arrays["ids"], kind="stable")
         arrays = {k: v[by_id] for k, v in arrays.items()}
-    store = ParticleStore(len(arrays["ids"]), tuple(arrays))
-    for k, v in arrays.items():
-        store[k] = v
+    store = ParticleStore.from_arrays(arrays, tuple(arrays))
     sim = Simulation(scene, domain=domain, store=store, time=ck.time, step=ck.step, dt=ck.dt,
                      box=(ck.box_lo, ck.box_hi), wall_impulse=ck.wall_impulse, restored=True)
     sim.counters = dict(ck.counters)
