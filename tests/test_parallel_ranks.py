@@ -1,9 +1,8 @@
 """`psph run` under `mpirun -n 3` and `mpirun -n 4 --oversubscribe`: bitwise equal to 1 rank.
 
-Launches subprocesses with a timeout (skipped where there is no mpirun).  The
-full issue-3 acceptance run (jobs/sod_3d.toml, 21 000 particles, 50 steps,
-GASPHER and cubic spline, 1/2/3/4 ranks) takes a few minutes on 2 cores and
-runs only with PSPH_ACCEPTANCE=1.
+Launches subprocesses with a timeout (skipped where there is no mpirun): the
+issue-3 acceptance run itself (jobs/sod_3d.toml, 21 000 particles, 50 steps,
+GASPHER and cubic spline, 1/2/3/4 ranks), about 90 s on an idle 2-core machine.
 """
 import os
 import shutil
@@ -43,28 +42,14 @@ def assert_bitwise_equal(ref, other):
         assert np.array_equal(ref[name], other[name]), name
 
 
-@pytest.mark.parametrize("kernel", ["gasper", "cubic"])
-def test_three_and_four_ranks_equal_one_rank(tmp_path, kernel):
-    # given a short 3D tube (2 400 particles), 10 steps, on 1 rank
-    args = ["--steps", "10", "--set", f"kernel.type={kernel}", "--set", "setup.n_x=24",
-            "--set", "setup.x_max=0.22857142857142856", "--set", "setup.n_wall=4",
-            "--set", "setup.x_interface=0.11428571428571428"]
-    ref = psph_run(1, tmp_path / "p1", args, 300)
-    # when run on 3 and on 4 (oversubscribed) ranks
-    for p in (3, 4):
-        snap = psph_run(p, tmp_path / f"p{p}", args, 300)
-        # then every particle's state, matched by id, is bitwise the same
-        assert_bitwise_equal(ref, snap)
-
-
 @pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("PSPH_ACCEPTANCE") != "1",
-                    reason="acceptance run: set PSPH_ACCEPTANCE=1 (several minutes)")
 @pytest.mark.parametrize("kernel", ["gasper", "cubic"])
 def test_acceptance_sod_3d_50_steps_on_1_2_3_4_ranks(tmp_path, kernel):
     # given jobs/sod_3d.toml (21 000 particles), 50 steps
     args = ["--steps", "50", "--set", f"kernel.type={kernel}"]
     ref = psph_run(1, tmp_path / "p1", args, 600)
     assert ref.n_particles >= 20_000 and ref.step == 50
+    # when run on 2, 3 and 4 (oversubscribed) ranks
     for p in (2, 3, 4):
+        # then every particle's state, matched by id, is bitwise the same
         assert_bitwise_equal(ref, psph_run(p, tmp_path / f"p{p}", args, 600))
