@@ -17,6 +17,8 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
 from psph.analysis.shocktube import compare_snapshot
 from psph.run import run_scene
 from psph.scene import load_scene
@@ -34,9 +36,12 @@ def study(scene_path, ratios, kernels, factor=1, extra=()):
     for kernel, norm, self_term in kernels:
         for ratio in ratios:
             h = ratio * dx
+            # walls at least as thick as the kernel support, so no particle leaks through
+            support = 2.0 if kernel == "cubic" else base.kernel.cutoff
+            n_fixed = max(5 * factor, int(np.ceil(support * ratio)) + 1)
             sets = [f"kernel.type={kernel}", f"kernel.h={h!r}", f"setup.n_particles={n}",
                     f"kernel.normalisation={norm}", f"kernel.self_term={self_term}",
-                    f"setup.n_fixed={5 * factor}", *extra]
+                    f"setup.n_fixed={n_fixed}", *extra]
             scene = load_scene(scene_path, overrides=sets)
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()

@@ -111,6 +111,10 @@ def _main(args) -> int:
     except (SceneError, OutputError, SnapshotError, SimulationError, CheckpointError) as exc:
         print(f"psph: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # `psph info FILE | head`: the reader left; say nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print("psph: interrupted", file=sys.stderr)
         return 130
