@@ -127,8 +127,12 @@ def _dispatch(args) -> int:
         return _resume(args)
     if args.command == "compare":
         from psph.analysis.shocktube import compare_snapshot
-        text, _ = compare_snapshot(args.snapshot, args.out,
-                                   tuple(args.window) if args.window else None)
+        from psph.io.snapshot import SnapshotError
+        try:
+            text, _ = compare_snapshot(args.snapshot, args.out,
+                                       tuple(args.window) if args.window else None)
+        except ValueError as exc:  # not a shock tube, no scene, a bad window
+            raise SnapshotError(f"cannot compare: {exc}") from None
         print(text)
         return 0
     if args.command == "info":

@@ -111,3 +111,37 @@ def test_set_parses_toml_values_and_falls_back_to_strings():
 def test_psph_entry_point_prints_usage():
     out = subprocess.run([sys.executable, "-m", "psph.cli", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "run" in out.stdout and "compare" in out.stdout
+
+
+def test_compare_refuses_foreign_and_unsuitable_files_in_one_line(tmp_path, capsys):
+    import h5py
+    import numpy as np
+
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f["x"] = np.arange(3)
+    foreign = tmp_path / "swift_like.h5"       # SWIFT layout, no psph scene
+    with h5py.File(foreign, "w") as f:
+        hdr = f.create_group("Header").attrs
+        hdr["Time"], hdr["BoxSize"] = [1.0], [1.0, 1.0, 1.0]
+        p = f.create_group("PartType0")
+        p["Coordinates"] = np.zeros((4, 3))
+        p["ParticleIDs"] = np.arange(4)
+    text = tmp_path / "text.h5"
+    text.write_text("not hdf5")
+    for path, fragment in [(other, "not a SWIFT-layout snapshot"), (text, "not a readable HDF5"),
+                           (foreign, "carries no scene")]:
+        rc, lines = error_line(capsys, ["compare", str(path)])
+        assert rc == 2 and len(lines) == 1 and fragment in lines[0]
+
+
+def test_snapshot_without_swift_header_attributes_is_refused(tmp_path, capsys):
+    import h5py
+    import numpy as np
+
+    path = tmp_path / "bare.h5"
+    with h5py.File(path, "w") as f:
+        f.create_group("Header")
+        f.create_group("PartType0")["ParticleIDs"] = np.arange(2)
+    rc, lines = error_line(capsys, ["info", str(path)])
+    assert rc == 2 and "/Header lacks the attribute 'Time'" in lines[0]

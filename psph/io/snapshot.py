@@ -182,6 +182,10 @@ def read_snapshot(path) -> Snapshot:
             raise SnapshotError(
                 f"{path!r} has no /Header or /PartType0 group: not a SWIFT-layout snapshot")
         hdr = f["Header"].attrs
+        missing = [k for k in ("Time", "BoxSize") if k not in hdr]
+        if missing:
+            raise SnapshotError(f"{path!r}: /Header lacks the attribute {missing[0]!r}: "
+                                "not a SWIFT-layout snapshot psph can read")
         dim = int(np.ravel(hdr.get("Dimension", [3]))[0])
         pt = f["PartType0"]
         names = {v[0]: k for k, v in SNAPSHOT_FIELDS.items()}
