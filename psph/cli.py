@@ -6,6 +6,7 @@ directory) print one line, ``psph: error: ...``, and exit with status 2.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 
@@ -15,6 +16,20 @@ def _world_size() -> int:
         if var in os.environ:
             return int(os.environ[var])
     return 1
+
+
+def _count(text: str) -> int:
+    n = int(text)
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be a step number >= 0, got {n}")
+    return n
+
+
+def _time(text: str) -> float:
+    t = float(text)
+    if not (t > 0 and math.isfinite(t)):
+        raise argparse.ArgumentTypeError(f"must be a positive finite time, got {text}")
+    return t
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -27,8 +42,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--preset", help="apply the scene's [presets.NAME] overrides")
     r.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a scene key (repeatable), e.g. --set kernel.type=cubic")
-    r.add_argument("--steps", type=int, help="stop when the step counter reaches N")
-    r.add_argument("--end-time", type=float, help="override the scene's end time")
+    r.add_argument("--steps", type=_count, help="stop when the step counter reaches N")
+    r.add_argument("--end-time", type=_time, help="override the scene's end time")
     r.add_argument("--overwrite", action="store_true",
                    help="replace the snapshots of an earlier run in the output directory")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -37,9 +52,9 @@ def _parser() -> argparse.ArgumentParser:
                         description="Continue a run bit for bit, on any rank count.")
     rs.add_argument("target", help="run directory (newest valid checkpoint under "
                     "RUN_DIR/checkpoints/) or a checkpoint file")
-    rs.add_argument("--steps", type=int, help="stop when the step counter reaches N "
+    rs.add_argument("--steps", type=_count, help="stop when the step counter reaches N "
                     "(the same N as a straight run)")
-    rs.add_argument("--end-time", type=float,
+    rs.add_argument("--end-time", type=_time,
                     help="override the end time (default: that of the run being resumed)")
     rs.add_argument("--out", help="output directory (default: the checkpoint's run directory)")
     rs.add_argument("--quiet", action="store_true", help="no progress bar")

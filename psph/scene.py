@@ -191,6 +191,8 @@ def _validate_value(where: str, key: str, spec: Key, value):
         raise SceneError(f"{where} {key} = {value!r} ({type(value).__name__}): expected {_type_name(t)}")
     if t == NUMBER:
         value = float(value)
+        if not math.isfinite(value) and spec.default != math.inf:
+            raise SceneError(f"{where} {key} = {value!r}: must be a finite number")
     if spec.choices is not None and value not in spec.choices:
         raise SceneError(f"{where} {key} = {value!r}: accepted values are "
                          + ", ".join(repr(c) for c in spec.choices))

@@ -145,3 +145,22 @@ def test_snapshot_without_swift_header_attributes_is_refused(tmp_path, capsys):
         f.create_group("PartType0")["ParticleIDs"] = np.arange(2)
     rc, lines = error_line(capsys, ["info", str(path)])
     assert rc == 2 and "/Header lacks the attribute 'Time'" in lines[0]
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    (["--steps", "-5"], "argument --steps: must be a step number >= 0"),
+    (["--end-time", "-1"], "argument --end-time: must be a positive finite time"),
+])
+def test_impossible_run_limits_are_usage_errors(capsys, argv, fragment):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", SOD, *argv])
+    assert exit_info.value.code == 2 and fragment in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("override,fragment", [
+    ("kernel.h=inf", "[kernel] h = inf: must be a finite number"),
+    ("scene.end_time=nan", "[scene] end_time = nan: must be a finite number"),
+])
+def test_non_finite_numbers_are_refused(capsys, override, fragment):
+    rc, lines = error_line(capsys, ["run", SOD, "--set", override])
+    assert rc == 2 and fragment in lines[0]
