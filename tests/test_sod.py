@@ -81,8 +81,9 @@ def test_gaussian_sod_l1_at_2001_particles(tmp_path_factory, scene):
 
 
 @pytest.mark.slow
-def test_gaussian_sod_l1_at_four_times_the_particles(tmp_path_factory):
-    err, _ = l1_density(tmp_path_factory, "sod_a", "gaussian", "resolved_fine")
+@pytest.mark.parametrize("scene", ["sod_a", "sod_b"])
+def test_gaussian_sod_l1_at_four_times_the_particles(tmp_path_factory, scene):
+    err, _ = l1_density(tmp_path_factory, scene, "gaussian", "resolved_fine")
     assert err <= 2.5e-3, err
 
 
