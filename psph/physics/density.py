@@ -7,6 +7,8 @@ turned into inf; merging (section 5.2) is what removes them physically.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -129,7 +131,7 @@ def density_sum_brute(targets, pos, mass, h, code, dim, norm, support, self_term
     return rho
 
 
-def volume_self_term(rho_others, mass, h, dim, iterations=60):
+def volume_self_term(rho_others, mass, h, dim):
     """GASPHER density with a self-consistent self term (``kernel.self_term = "volume"``).
 
     The paper excludes j = i, so a particle's own mass is missing from its
@@ -140,29 +142,45 @@ def volume_self_term(rho_others, mass, h, dim, iterations=60):
 
         rho_i = sum_{j != i} m_j W_ij / erfc(R_i / h),   V_i = m_i / rho_i,
 
-    solved per particle by bisection on rho erfc(R(rho)/h) = sum_{j != i} m_j W_ij,
-    whose left side increases monotonically with rho (a fixed-point iteration
-    oscillates at h ~ dx).  On a 1D lattice with h = dx it gives 0.96 of the
-    true density where the plain sum gives 0.44.
+    i.e. F(rho) = rho erfc(R(rho)/h) - sum_{j != i} m_j W_ij = 0, whose left
+    side increases monotonically with rho; solved per particle by Newton's
+    method from rho = sum_{j != i} (a fixed-point iteration oscillates at
+    h ~ dx).  On a 1D lattice with h = dx it gives 0.96 of the true density
+    where the plain sum gives 0.44 (benchmarks/density_lattice.py).
     """
-    from scipy.special import erfc
+    unit_ball = {1: 2.0, 2: math.pi, 3: 4.0 * math.pi / 3.0}[dim]
+    return _volume_self_term(np.ascontiguousarray(rho_others, dtype=np.float64),
+                             np.ascontiguousarray(np.broadcast_to(mass, np.shape(rho_others)),
+                                                  dtype=np.float64),
+                             np.ascontiguousarray(np.broadcast_to(h, np.shape(rho_others)),
+                                                  dtype=np.float64), dim, unit_ball)
 
-    unit_ball = {1: 2.0, 2: np.pi, 3: 4.0 * np.pi / 3.0}[dim]
 
-    def excess(rho):
-        radius = (mass / (rho * unit_ball)) ** (1.0 / dim)
-        return rho * erfc(radius / h) - rho_others
-
-    lo = rho_others.copy()          # excess(lo) <= 0: erfc <= 1
-    hi = rho_others * 2.0
-    for _ in range(200):            # grow hi until excess(hi) >= 0
-        bad = excess(hi) < 0.0
-        if not bad.any():
-            break
-        hi[bad] *= 2.0
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        up = excess(mid) < 0.0
-        lo = np.where(up, mid, lo)
-        hi = np.where(up, hi, mid)
-    return 0.5 * (lo + hi)
+@njit(cache=True)
+def _volume_self_term(others, mass, h, dim, unit_ball):
+    out = np.empty_like(others)
+    two_over_sqrt_pi = 2.0 / math.sqrt(math.pi)
+    for i in range(others.size):
+        s = others[i]
+        if not s > 0.0:
+            out[i] = s
+            continue
+        lo = s                 # F(lo) <= 0 since erfc <= 1
+        rho = s
+        for _ in range(100):
+            x = (mass[i] / (rho * unit_ball)) ** (1.0 / dim) / h[i]
+            e = math.erfc(x)
+            f = rho * e - s
+            if f < 0.0:
+                lo = rho
+            # dF/drho = erfc(x) + (2/sqrt(pi)) exp(-x^2) x / d  (> 0)
+            df = e + two_over_sqrt_pi * math.exp(-x * x) * x / dim
+            new = rho - f / df
+            if new <= lo:      # Newton overshot below the bracket: bisect towards it
+                new = 0.5 * (lo + rho)
+            if abs(new - rho) <= 1e-15 * rho:
+                rho = new
+                break
+            rho = new
+        out[i] = rho
+    return out
