@@ -101,8 +101,9 @@ SCHEMA = {
     },
     "checkpoint": {
         "every_steps": Key(int, 0, non_negative, doc="steps between checkpoints; 0: none"),
-        "every_hours": Key(NUMBER, 0.0, non_negative,
-                           doc="wall-clock hours between checkpoints; 0: none"),
+        "every_hours": Key(NUMBER, 1.0, non_negative,
+                           doc="wall-clock hours between checkpoints (default 1: a long run "
+                               "loses at most an hour); 0: none"),
         "keep": Key(int, 3, positive, doc="how many of the newest checkpoints are kept"),
     },
     "parallel": {
