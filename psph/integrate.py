@@ -1,28 +1,59 @@
 """Kick-drift-kick leapfrog (DESIGN.md section 2).
 
-    v_{1/2} = v_n + a_n dt/2,   u_{1/2} = u_n + (du/dt)_n dt/2
-    x_{n+1} = x_n + v_{1/2} dt
-    forces at x_{n+1} with the predicted v_{1/2} + a_n dt/2, u_{1/2} + (du/dt)_n dt/2
-    v_{n+1} = v_{1/2} + a_{n+1} dt/2,   u_{n+1} = u_{1/2} + (du/dt)_{n+1} dt/2
+    v_{1/2} = K(v_n, a_n, dt/2),   u_{1/2} = u_n + (du/dt)_n dt/2
+    x_{n+1} = x_n + v_{1/2} dt;  wrap, migrate, boundary pass (sinks, merging, injectors)
+    forces at x_{n+1} with the predicted K(v_{1/2}, a_n, dt/2), u_{1/2} + (du/dt)_n dt/2
+    v_{n+1} = K(v_{1/2}, a_{n+1}, dt/2),   u_{n+1} = u_{1/2} + (du/dt)_{n+1} dt/2
 
-Fixed (wall) particles keep their position and velocity; the momentum they
-would have taken is accumulated in ``wall_impulse`` so that gas momentum plus
-wall impulse is the conserved total.  Their internal energy evolves, so the
-heat exchanged with the gas stays in the energy budget.
+The kick K(v, a, tau) is v + a tau in an inertial frame.  In the frame
+rotating with Omega (the binary's), the Coriolis acceleration -2 Omega x v
+depends on the velocity; the kick treats it by the implicit midpoint rule,
+
+    v' = v + tau (a - 2 Omega x (v + v') / 2),
+
+a 2x2 linear solve (a Cayley rotation).  The Coriolis term is then evaluated
+at the mean velocity of the kick, to which it is perpendicular, so it does
+no work to rounding: the kinetic energy changes by tau a.(v + v')/2 only, and
+the Jacobi constant of a ballistic particle is conserved as well as the
+leapfrog conserves energy in a static potential (bounded error, O(dt^2), no
+drift).  An explicit Coriolis kick would add work of order (Omega tau)^2 |v|^2
+each kick.
+
+Fixed (wall) particles keep their position and velocity (:mod:`psph.boundaries.walls`).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from psph.boundaries.walls import wall_impulse
+
+
+def kick_velocity(v: np.ndarray, a: np.ndarray, omega: float, tau: float) -> np.ndarray:
+    """K(v, a, tau): v + tau a, with the Coriolis term of a frame rotating at omega about z."""
+    if omega == 0.0:
+        return v + a * tau
+    b = omega * tau
+    cx = v[:, 0] + tau * a[:, 0] + b * v[:, 1]
+    cy = v[:, 1] + tau * a[:, 1] - b * v[:, 0]
+    out = np.empty_like(v)
+    inv = 1.0 / (1.0 + b * b)
+    out[:, 0] = (cx + b * cy) * inv
+    out[:, 1] = (cy - b * cx) * inv
+    out[:, 2] = v[:, 2] + tau * a[:, 2]
+    return out
+
 
 def _kick(sim, dt_half):
     s = sim.store
     move = ~s["fixed"]
-    acc = s["acceleration"]
-    s["velocity"][move] += acc[move] * dt_half
     # every rank takes part in the reduction, with or without wall particles
-    m = s["mass"][~move]
-    sim.wall_impulse += sim.domain.sum((m[:, None] * acc[~move]).sum(axis=0) * dt_half)
+    sim.wall_impulse += sim.domain.sum(wall_impulse(s, dt_half))
+    if move.all():
+        s["velocity"] = kick_velocity(s["velocity"], s["acceleration"], sim.frame_rotation,
+                                      dt_half)
+    else:
+        s["velocity"][move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
+                                            sim.frame_rotation, dt_half)
     s["internal_energy"] += s["du_dt"] * dt_half
 
 
@@ -37,9 +68,11 @@ def kdk_step(sim, dt: float) -> None:
     s["position"][move] += s["velocity"][move] * dt
     sim.domain.wrap(s["position"])
     sim.domain.migrate(s)
+    sim.apply_boundaries(half)
     move = ~s["fixed"]
     v_pred = s["velocity"].copy()
-    v_pred[move] += s["acceleration"][move] * half
+    v_pred[move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
+                                 sim.frame_rotation, half)
     u_pred = s["internal_energy"] + s["du_dt"] * half
     sim.compute_forces(v_pred, u_pred)
     _kick(sim, half)

@@ -28,6 +28,11 @@ FIELD_TYPES = {
     "neighbours": (np.int64, 1),
     "ids": (np.int64, 1),
     "fixed": (np.bool_, 1),
+    # physical viscosity (psph.physics.viscosity): dv^a/dx^b row-major, the
+    # stress sigma / rho^2 as (xx, yy, zz, xy, xz, yz), the kinematic viscosity
+    "velocity_gradient": (np.float64, 9),
+    "viscous_stress": (np.float64, 6),
+    "kinematic_viscosity": (np.float64, 1),
 }
 
 #: fields every run has
@@ -110,6 +115,28 @@ class ParticleStore:
         self.resize(n)
         for name, a in arrays.items():
             self._data[name][:n] = a
+
+    def remove(self, mask) -> int:
+        """Drop the owned rows where ``mask`` is true (order of the rest kept); returns how many."""
+        mask = np.asarray(mask, dtype=bool)
+        k = int(mask.sum())
+        if k:
+            keep = ~mask
+            m = self.n - k
+            for name, a in self._data.items():
+                a[:m] = a[: self.n][keep]
+            self.n = m
+        return k
+
+    def append(self, arrays: dict) -> None:
+        """Add rows after the owned ones; fields not given are zero."""
+        k = len(arrays["ids"])
+        if not k:
+            return
+        n0 = self.n
+        self.resize(n0 + k)
+        for name, a in self._data.items():
+            a[n0:n0 + k] = arrays[name] if name in arrays else 0
 
     def take(self, index) -> dict:
         """Copies of every field's rows ``index`` (for sends and reordering)."""

@@ -17,6 +17,7 @@ import tomllib
 from dataclasses import dataclass
 
 
+import numpy as np
 import tomli_w
 
 from psph.kernels import KERNELS
@@ -90,14 +91,53 @@ SCHEMA = {
         "alpha": Key(NUMBER, 1.0, non_negative),
         "beta": Key(NUMBER, 2.0, non_negative),
         "xi": Key(NUMBER, 0.1, positive, doc="softening of mu_ij in units of h"),
+        "viscosity": Key(str, "none", choices=("none", "constant", "shakura_sunyaev"),
+                         doc="physical shear viscosity (Flebbe et al. 1994, eq. A5-A8)"),
+        "nu": Key(NUMBER, 0.0, non_negative, doc="kinematic viscosity for viscosity = constant"),
+        "alpha_ss": Key(NUMBER, 1.0, in_range(0.0, 10.0),
+                        doc="Shakura-Sunyaev alpha (nu = alpha c_s H); 0 switches the term off"),
+        "merging": Key(bool, False, doc="merge particles closer than merge_distance h"),
+        "merge_distance": Key(NUMBER, 0.1, in_range(0.0, 1.0, lo_open=True),
+                              doc="merging distance in units of h"),
+        "isolated_particles": Key(str, "error", choices=("error", "ballistic"),
+                                  doc="a particle with no neighbour: stop the run, or let it "
+                                      "move ballistically (free-edge flows)"),
+    },
+    "gravity": {
+        "kind": Key(str, "none", choices=("none", "binary", "point_mass"),
+                    doc="binary: both stars in the frame corotating with them, centred on "
+                        "the primary; point_mass: a mass at the origin"),
+        "m1": Key(NUMBER, 1.0, positive, doc="primary mass in solar masses (binary)"),
+        "m2": Key(NUMBER, 1.0, positive, doc="secondary mass in solar masses (binary)"),
+        "separation": Key(NUMBER, 1.0e11, positive, doc="binary separation in cm"),
+        "mass": Key(NUMBER, 1.0, positive, doc="point mass in code units (G = 1)"),
+    },
+    "injection": {
+        "enabled": Key(bool, False, doc="the cone of injectors at L1 (binary only)"),
+        "aperture": Key(NUMBER, 57.0, in_range(0.0, 120.0, lo_open=True),
+                        doc="full opening angle of the cone, degrees"),
+        "length": Key(NUMBER, 0.05, positive, doc="length of the cone from L1 (code units)"),
+        "spacing": Key(NUMBER, 1.0, in_range(0.1, 10.0), doc="injector spacing in units of h"),
+        "h_min": Key(NUMBER, 1.0, in_range(0.0, 10.0, lo_open=True),
+                     doc="an injector fires when no particle is closer than h_min spacings"),
+        "velocity": Key(NUMBER, 130.0, non_negative, doc="injection speed, km/s, radial from L1"),
+        "temperature": Key(NUMBER, 1.0e4, positive, doc="injection temperature, K"),
+        "density": Key(NUMBER, 1.0e-9, positive,
+                       doc="density at L1, g/cm^3 (the code's density unit)"),
     },
     "time": {
         "courant": Key(NUMBER, 0.3, in_range(0.0, 1.0, lo_open=True)),
         "force": Key(NUMBER, 0.25, in_range(0.0, 1.0, lo_open=True)),
         "dt_max": Key(NUMBER, math.inf, positive),
+        "viscous": Key(NUMBER, 0.125, in_range(0.0, 1.0, lo_open=True),
+                       doc="viscous limit dt <= viscous h^2 / nu"),
     },
     "boundaries": {
         "periodic": Key(list, [], doc='periodic axes, e.g. ["x", "y"]'),
+        "accretion_radius": Key(NUMBER, 0.0, non_negative,
+                                doc="particles closer to the primary (origin) are accreted; 0: none"),
+        "outer_radius": Key(NUMBER, 0.0, non_negative,
+                            doc="particles farther from the origin are ejected; 0: none"),
     },
     "checkpoint": {
         "every_steps": Key(int, 0, non_negative, doc="steps between checkpoints; 0: none"),
@@ -272,6 +312,7 @@ def validate(raw: dict, source: str = "<scene>") -> Scene:
     schema = {"kind": Key(str)} | module.SCHEMA
     data["setup"] = validate_section(f"{source}: [setup] (kind {kind!r})", setup, schema)
     _cross_checks(data, source)
+    _disc_checks(data, source)
     if hasattr(module, "check"):
         msg = module.check(data)
         if msg:
@@ -293,6 +334,55 @@ def _cross_checks(d: dict, source: str) -> None:
     if d["kernel"]["type"] == "gasper" and d["kernel"]["self_term"] == "include" and dim > 1:
         raise SceneError(f"{source}: [kernel] self_term = 'include': the GASPHER kernel is "
                          "singular at r = 0 in 2D/3D; use 'auto' or 'exclude'")
+
+
+def _disc_checks(d: dict, source: str) -> None:
+    """Open boundaries, gravity and viscosity settings that cannot work together."""
+    g, b, inj, ph = d["gravity"], d["boundaries"], d["injection"], d["physics"]
+    dim = d["scene"]["dimension"]
+    if g["kind"] != "none" and dim == 1:
+        raise SceneError(f"{source}: [gravity] kind = {g['kind']!r} needs dimension 2 or 3")
+    if ph["viscosity"] == "constant" and not ph["nu"] > 0:
+        raise SceneError(f"{source}: [physics] viscosity = 'constant' needs nu > 0 "
+                         f"(got nu = {ph['nu']!r})")
+    if ph["viscosity"] == "shakura_sunyaev" and g["kind"] == "none":
+        raise SceneError(f"{source}: [physics] viscosity = 'shakura_sunyaev' needs a central "
+                         "mass for H = c_s / Omega_K: set [gravity] kind = 'binary' or 'point_mass'")
+    if inj["enabled"] and g["kind"] != "binary":
+        raise SceneError(f"{source}: [injection] enabled = true needs [gravity] kind = 'binary' "
+                         "(the injectors sit at L1)")
+    if b["outer_radius"] and b["accretion_radius"] >= b["outer_radius"]:
+        raise SceneError(f"{source}: [boundaries] accretion_radius = {b['accretion_radius']!r} "
+                         f"must be < outer_radius = {b['outer_radius']!r}")
+    if g["kind"] != "binary":
+        return
+    from psph.physics.gravity import lagrange_l1, roche_potential
+
+    m1 = g["m1"] / (g["m1"] + g["m2"])
+    x_l1 = lagrange_l1(m1)
+    if b["accretion_radius"] >= x_l1:
+        raise SceneError(f"{source}: [boundaries] accretion_radius = {b['accretion_radius']!r}: "
+                         f"must be in [0, {x_l1:.4g}) (inside the primary's Roche lobe, which "
+                         f"reaches L1 at x = {x_l1:.4g} for m1/m2 = {g['m1'] / g['m2']:.4g})")
+    if b["outer_radius"] >= 1.0:
+        raise SceneError(f"{source}: [boundaries] outer_radius = {b['outer_radius']!r}: must be "
+                         "in (0, 1): the secondary sits at distance 1 (the separation) from the "
+                         "primary")
+    if inj["enabled"]:
+        from psph.boundaries.injection import cone_points
+
+        if inj["length"] >= x_l1 - b["accretion_radius"]:
+            raise SceneError(f"{source}: [injection] length = {inj['length']!r}: must be < "
+                             f"{x_l1 - b['accretion_radius']:.4g} (from L1 at x = {x_l1:.4g} to "
+                             "the accretion sphere)")
+        pts = cone_points((x_l1, 0.0, 0.0), inj["aperture"], inj["length"],
+                          inj["spacing"] * d["kernel"]["h"], dim)
+        phi_l1 = float(roche_potential(np.array([[x_l1, 0.0, 0.0]]), m1)[0])
+        if len(pts) and roche_potential(pts, m1).max() > phi_l1:
+            raise SceneError(f"{source}: [injection] aperture = {inj['aperture']!r}, length = "
+                             f"{inj['length']!r}: the cone of injectors reaches outside the "
+                             "primary's Roche lobe (Phi_eff above its value at L1); use a "
+                             "smaller aperture or length")
 
 
 def load_scene(path, preset: str | None = None, overrides=()) -> Scene:

@@ -1,10 +1,18 @@
-"""The step loop (DESIGN.md section 2): kick, drift, ghosts, density, forces, kick.
+"""The step loop (DESIGN.md section 2): kick, drift, boundaries, ghosts, density, forces, kick.
 
-:class:`Simulation` owns the particle store, the clock and the resolved
-physics; a *domain* (:class:`psph.domain.SerialDomain` or the MPI domain in
-:mod:`psph.decomposition`) owns everything that crosses a boundary.  Output
-handlers (snapshots, statistics, checkpoints) are asked "are you due?" after
-each step.
+:class:`Simulation` owns the particle store, the clock, the resolved physics
+and the scene's list of terms (:mod:`psph.physics.terms`); a *domain*
+(:class:`psph.decomposition.serial.SerialDomain` or
+:class:`psph.decomposition.domain.MPIDomain`) owns everything that crosses a
+rank boundary.  One force evaluation (:meth:`Simulation.compute_forces`):
+
+1. ghost exchange 1 (positions, velocities, masses, h, ids)
+2. density pass (hydro), equation of state; gradient pass (physical viscosity)
+3. ghost exchange 2 (density, pressure, sound speed, and what the terms need)
+4. force pass (hydro; physical viscosity); external pass (gravity)
+
+Output handlers (snapshots, statistics, checkpoints) are asked "are you due?"
+after each step.
 """
 from __future__ import annotations
 
@@ -20,6 +28,7 @@ from psph.particles import ParticleStore
 from psph.physics.density import density_sum, volume_self_term
 from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
 from psph.physics.hydro import AV_FORMS, hydro_forces
+from psph.physics.terms import PASSES, build_terms
 from psph.setups import build_initial_conditions
 
 
@@ -45,6 +54,7 @@ class Physics:
     dt_max: float
     cells_per_cutoff: int
     volume_self_term: bool = False
+    isolated_ballistic: bool = False
 
     @classmethod
     def from_scene(cls, scene):
@@ -66,7 +76,31 @@ class Physics:
             dt_max=scene.time.dt_max,
             cells_per_cutoff=k.cells_per_cutoff,
             volume_self_term=k.self_term == "volume",
+            isolated_ballistic=scene.physics.isolated_particles == "ballistic",
         )
+
+
+@dataclass
+class PassContext:
+    """One force evaluation's sorted particle set (owned + ghosts) and its cell grid.
+
+    ``targets`` are the sorted rows of the owned particles, in sorted order;
+    ``perm`` maps them back: ``store[f][perm] = values_in_target_order``.
+    ``order`` sorts an owned-then-ghosts array into the grid's order.
+    """
+
+    kernel: object
+    targets: np.ndarray
+    perm: np.ndarray
+    order: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    mass: np.ndarray
+    h: np.ndarray
+    cell_coord: np.ndarray
+    cell_start: np.ndarray
+    dims: np.ndarray
+    offsets: np.ndarray
 
 
 class Simulation:
@@ -110,7 +144,7 @@ class Simulation:
                 raise ValueError("Simulation(store=...) needs box=(box_lo, box_hi)")
             self.box_lo, self.box_hi = (np.asarray(b, dtype=float) for b in box)
             if domain is None:
-                from psph.domain import SerialDomain
+                from psph.decomposition.serial import SerialDomain
                 periodic = [a in scene.boundaries.periodic for a in ("x", "y", "z")]
                 domain = SerialDomain(self.box_lo, self.box_hi, periodic, self.dim)
         if restored and dt is None:
@@ -119,7 +153,7 @@ class Simulation:
             ic = build_initial_conditions(scene)
             self.box_lo, self.box_hi = ic.box_lo, ic.box_hi
             if domain is None:
-                from psph.domain import SerialDomain
+                from psph.decomposition.serial import SerialDomain
                 periodic = [a in scene.boundaries.periodic for a in ("x", "y", "z")]
                 domain = SerialDomain(ic.box_lo, ic.box_hi, periodic, self.dim)
             store = domain.scatter_initial(ic) if hasattr(domain, "scatter_initial") else \
@@ -130,12 +164,39 @@ class Simulation:
             store = domain.distribute(store)
         self.domain = domain
         self.store = store
+        self.terms = build_terms(scene)
+        self.hydro = self.terms[0]
+        self._pass = {p: [t for t in self.terms if p in t.passes] for p in PASSES}
+        for t in self.terms:
+            for f in t.fields:
+                store.add_field(f)
+        self.frame_rotation = sum(t.frame_rotation for t in self.terms)
         self.cutoff = self.physics.kernel.radius(float(np.max(store["smoothing_length"]))
                                                  if store.n else scene.kernel.h)
         self.cutoff = self.domain.max(self.cutoff)
         if not restored:
+            # new particles get ids above every initial one (the injectors' id formula)
+            self.counters["id_base"] = int(self.domain.max(
+                float(store["ids"].max()) if store.n else -1.0)) + 1
+            self.apply_boundaries(0.0)
             self.compute_forces()
         self.dt = float(dt) if dt is not None else self.next_dt()
+
+    def term(self, name: str):
+        """The scene's term of that name, or None when the scene does not have it."""
+        return next((t for t in self.terms if t.name == name), None)
+
+    def apply_boundaries(self, dt_half: float) -> None:
+        """The boundary pass: sinks, merging, injection (may change the particle set)."""
+        for t in self._pass["boundary"]:
+            t.boundary(self, dt_half)
+
+    def potential(self, pos) -> np.ndarray:
+        """External potential (per unit mass) at positions ``pos``; zero without gravity."""
+        phi = np.zeros(len(pos))
+        for t in self._pass["potential"]:
+            phi += t.potential(pos)
+        return phi
 
     # -- the physics of one force evaluation ------------------------------
     def compute_forces(self, velocity=None, internal_energy=None):
@@ -160,8 +221,12 @@ class Simulation:
         inv[grid.order] = np.arange(grid.order.size)
         where = inv[: s.n]
         perm = np.argsort(where, kind="stable")
-        targets = where[perm]
+        ctx = PassContext(k, where[perm], perm, grid.order, srt["position"], srt["velocity"],
+                          srt["mass"], srt["smoothing_length"], grid.cell_coord,
+                          grid.cell_start, grid.dims, grid.offsets)
+        targets = ctx.targets
 
+        self.hydro.count("density")
         rho, nngb = density_sum(targets, srt["position"], srt["mass"], srt["smoothing_length"],
                                 grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
                                 k.code, k.dim, k.norm, k.support, k.self_term)
@@ -170,31 +235,51 @@ class Simulation:
             rho = volume_self_term(rho, srt["mass"][targets], h_t, self.dim)
         s["density"][perm] = rho
         s["neighbours"][perm] = nngb
+        self._check_isolated()
+        pressure_and_sound_speed(ph.eos, ph.gamma, ph.sound_speed, s["density"], u,
+                                 s["pressure"], s["sound_speed"])
+        du_dt = np.zeros(s.n)
+        for t in self._pass["gradient"]:
+            t.gradient(s, ctx, srt["velocity"], du_dt)
+
+        pres = s["pressure"] if ph.pressure else np.zeros(s.n)
+        carried = {"density": s["density"], "pressure": pres, "sound_speed": s["sound_speed"]}
+        for t in self._pass["force"]:
+            carried.update({f: s[f] for f in t.ghost_fields})
+        second = self.domain.ghost_update(carried)
+        rho_s = np.concatenate((s["density"], second["density"]))[grid.order]
+        p_s = np.concatenate((pres, second["pressure"]))[grid.order]
+        c_s = np.concatenate((s["sound_speed"], second["sound_speed"]))[grid.order]
+        self.hydro.count("force")
+        acc_t, dudt_t, vsig = hydro_forces(
+            targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
+            rho_s, p_s, c_s, grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
+            k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta, ph.xi)
+        acc = np.empty((s.n, 3))
+        acc[perm] = acc_t
+        du_dt[perm] += dudt_t
+        for t in self._pass["force"][1:]:
+            t.force(s, ctx, second, acc)
+        for t in self._pass["external"]:
+            t.external(self, s["position"], acc)
+        s["acceleration"] = acc
+        s["du_dt"] = du_dt if ph.eos == IDEAL else 0.0
+        s["signal_speed"][perm] = vsig
+
+    def _check_isolated(self) -> None:
+        """A particle with no neighbour: an error, unless the scene lets it fly ballistically."""
+        s = self.store
         bad = ~(s["density"] > 0.0)
-        if bad.any():
+        if bad.any() and not self.physics.isolated_ballistic:
             i = int(np.flatnonzero(bad)[0])
             raise SimulationError(
                 f"particle id {s['ids'][i]} at {s['position'][i, :self.dim]} has no neighbour "
                 f"within the cutoff {self.cutoff:g} (density {s['density'][i]:g}); "
-                "increase kernel.h or kernel.cutoff")
-        pressure_and_sound_speed(ph.eos, ph.gamma, ph.sound_speed, s["density"], u,
-                                 s["pressure"], s["sound_speed"])
-        pres = s["pressure"] if ph.pressure else np.zeros(s.n)
-        second = self.domain.ghost_update({"density": s["density"], "pressure": pres,
-                                           "sound_speed": s["sound_speed"]})
-        rho_s = np.concatenate((s["density"], second["density"]))[grid.order]
-        p_s = np.concatenate((pres, second["pressure"]))[grid.order]
-        c_s = np.concatenate((s["sound_speed"], second["sound_speed"]))[grid.order]
-        acc, dudt, vsig = hydro_forces(
-            targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
-            rho_s, p_s, c_s, grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
-            k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta, ph.xi)
-        s["acceleration"][perm] = acc
-        s["du_dt"][perm] = dudt if ph.eos == IDEAL else 0.0
-        s["signal_speed"][perm] = vsig
+                "increase kernel.h or kernel.cutoff, or set physics.isolated_particles = "
+                "'ballistic' for free-edge flows")
 
     def next_dt(self) -> float:
-        """Global time step: min(C_cour h / v_sig, C_force sqrt(h / |a|), dt_max)."""
+        """Global time step: min(C_cour h / v_sig, C_force sqrt(h / |a|), the terms' limits, dt_max)."""
         s = self.store
         ph = self.physics
         dt = ph.dt_max
@@ -207,6 +292,8 @@ class Simulation:
                 amag = np.sqrt(np.sum(s["acceleration"] ** 2, axis=1))[move]
                 if amag.size and amag.max() > 0:
                     dt = min(dt, float(np.min(ph.force * np.sqrt(h[move] / amag))))
+            for t in self._pass["timestep"][1:]:
+                dt = min(dt, t.timestep(s))
         dt = self.domain.min(dt)
         if not math.isfinite(dt) or dt <= 0:
             raise SimulationError(f"time step {dt} at t = {self.time}: nothing limits it "
@@ -235,9 +322,15 @@ class Simulation:
             *np.sum(m[:, None] * v, axis=0),
             *np.sum(m[:, None] * np.abs(v), axis=0),
         ])
+        gravity = self.term("gravity")
+        pot = bound = 0.0
+        if gravity is not None and s.n:
+            pot = float(np.sum(m * self.potential(s["position"])))
+            bound = float(np.count_nonzero(gravity.bound(s["position"], v)))
+        local = np.concatenate((local, [pot, bound]))
         g = self.domain.sum(local)
         out = {"n": int(g[0]), "mass": g[1], "kinetic": g[2], "thermal": g[3],
-               "potential": 0.0}
+               "potential": g[10], "bound": int(round(g[11]))}
         out["total"] = out["kinetic"] + out["thermal"] + out["potential"]
         out["momentum"] = g[4:7] + self.wall_impulse
         out["momentum_gas"] = g[4:7]

@@ -1,6 +1,6 @@
 """The MPI domain: ORB boxes, migration, the two ghost exchanges, reductions.
 
-:class:`MPIDomain` has the interface of :class:`psph.domain.SerialDomain`
+:class:`MPIDomain` has the interface of :class:`psph.decomposition.serial.SerialDomain`
 (``wrap``, ``ghost_import``, ``ghost_update``, ``migrate``, ``sum``/``min``/
 ``max``, ``scatter_initial``, ``write_snapshot``), so the step loop runs
 unchanged under ``mpirun -n P``.
@@ -33,7 +33,7 @@ from mpi4py import MPI
 
 from psph.decomposition.ghosts import ghost_exchange_plan
 from psph.decomposition.orb import OrbTree, load_imbalance, orb_decompose
-from psph.domain import wrap_periodic
+from psph.boundaries.periodic import wrap_periodic
 from psph.particles import ParticleStore
 
 #: relative widening of the ghost cutoff (see the module docstring)
@@ -180,6 +180,19 @@ class MPIDomain:
         t0 = MPI.Wtime()
         out = self._exchange({k: np.asarray(v)[idx] for k, v in fields.items()}, send, recv)
         self.comm_seconds += MPI.Wtime() - t0
+        return out
+
+    def owns(self, points: np.ndarray) -> np.ndarray:
+        """Which of these points (e.g. injector positions) this rank's box owns."""
+        if len(points) == 0:
+            return np.zeros(0, dtype=bool)
+        return self.tree.owner(np.asarray(points)[:, : self.dim]) == self.rank
+
+    def min_each(self, x) -> np.ndarray:
+        """Element-wise global minimum of an array (one Allreduce)."""
+        a = np.ascontiguousarray(x, dtype=float)
+        out = np.empty_like(a)
+        self.comm.Allreduce(a, out, op=MPI.MIN)
         return out
 
     def sum(self, x):

@@ -11,19 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from psph.boundaries.periodic import wrap_periodic
 from psph.decomposition.ghosts import ghost_candidates
-
-
-def wrap_periodic(pos: np.ndarray, box_lo, period, periodic) -> None:
-    """Put positions on the periodic axes back into [lo, lo + L), in place."""
-    for a in np.flatnonzero(periodic):
-        lo, L = box_lo[a], period[a]
-        x = pos[:, a]
-        out = (x < lo) | (x >= lo + L)
-        if out.any():
-            x[out] = lo + np.mod(x[out] - lo, L)
-            # mod can round up to exactly L
-            x[x >= lo + L] = lo
 
 
 class SerialDomain:
@@ -75,11 +64,19 @@ class SerialDomain:
     def migrate(self, store) -> None:
         """Nothing leaves a single-process domain."""
 
+    def owns(self, points: np.ndarray) -> np.ndarray:
+        """Which of these points this rank owns (all of them)."""
+        return np.ones(len(points), dtype=bool)
+
     def sum(self, x):
         return np.asarray(x, dtype=float).copy()
 
     def min(self, x: float) -> float:
         return float(x)
+
+    def min_each(self, x) -> np.ndarray:
+        """Element-wise global minimum of an array."""
+        return np.asarray(x, dtype=float).copy()
 
     def max(self, x: float) -> float:
         return float(x)

@@ -1,0 +1,137 @@
+"""The cone of injectors at L1 (paper section 6.1 b).
+
+Injectors are fixed points filling a cone with its vertex at L1, its axis
+towards the primary (-x), full aperture ``aperture`` (57 degrees in the
+paper), ``length`` long (code units; the paper's 10 h = 0.05 at h = 5e-3), on
+a lattice of ``spacing`` h: layers at (k + 1/2) spacing from L1, each a square
+grid of the same spacing clipped to the cone's cross-section (a line in 2D).
+At a fixed length the number of injectors scales as h^-3, the paper's
+section 7 rule, and the particle mass rho_L1 (spacing h)^3 as h^3, so the
+mass transfer rate does not depend on h.
+
+An injector emits a new particle whenever no particle lies within ``h_min``
+(in units of the spacing) of it: at L1's density, with velocity ``velocity``
+radial from L1, and the internal energy of ``temperature``.
+
+Bitwise on any rank count: every rank flags the injectors its own particles
+occupy, one global sum tells every rank which injectors are free, and the rank
+whose box owns an injector's position adds its particle.  The id of the
+particle from injector k at injection event e is id_base + e n_injectors + k,
+with e a global counter kept in ``sim.counters`` (and so in checkpoints).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from psph.physics.gravity import lagrange_l1
+from psph.physics.terms import Term
+
+
+def cone_points(apex, aperture_deg: float, length: float, spacing: float, dim: int) -> np.ndarray:
+    """Lattice points of spacing ``spacing`` inside the cone from ``apex`` along -x."""
+    tan_half = math.tan(math.radians(aperture_deg) / 2.0)
+    pts = []
+    nlayer = max(int(math.floor(length / spacing + 1e-9)), 1)
+    for k in range(nlayer):
+        a = (k + 0.5) * spacing
+        rad = a * tan_half
+        m = int(math.floor(rad / spacing + 1e-9))
+        rng = range(-m, m + 1)
+        for j in (rng if dim >= 3 else [0]):
+            for i in (rng if dim >= 2 else [0]):
+                y, z = i * spacing, j * spacing
+                if y * y + z * z <= rad * rad * (1 + 1e-12):
+                    pts.append((apex[0] - a, apex[1] + y, apex[2] + z))
+    return np.array(pts, dtype=float).reshape(-1, 3)
+
+
+@njit(cache=True)
+def occupied_injectors(pos, inj, radius, lo, hi):
+    """1.0 for each injector with a particle of ``pos`` closer than ``radius``, else 0.0."""
+    out = np.zeros(inj.shape[0])
+    r2max = radius * radius
+    for p in range(pos.shape[0]):
+        x = pos[p, 0]
+        y = pos[p, 1]
+        z = pos[p, 2]
+        if x < lo[0] or x > hi[0] or y < lo[1] or y > hi[1] or z < lo[2] or z > hi[2]:
+            continue
+        for k in range(inj.shape[0]):
+            dx = x - inj[k, 0]
+            dy = y - inj[k, 1]
+            dz = z - inj[k, 2]
+            if dx * dx + dy * dy + dz * dz < r2max:
+                out[k] = 1.0
+    return out
+
+
+class Injection(Term):
+    """``[injection] enabled = true``: the L1 cone of injectors."""
+
+    name = "injection"
+    passes = ("boundary",)
+
+    def __init__(self, points, velocity_vectors, mass, u, h, h_min):
+        super().__init__()
+        self.points = np.ascontiguousarray(points, dtype=float)
+        self.velocities = np.ascontiguousarray(velocity_vectors, dtype=float)
+        self.mass = float(mass)
+        self.u = float(u)
+        self.h = float(h)
+        self.h_min = float(h_min)
+        self._lo = self.points.min(axis=0) - self.h_min
+        self._hi = self.points.max(axis=0) + self.h_min
+
+    @property
+    def n_injectors(self) -> int:
+        return len(self.points)
+
+    @classmethod
+    def from_scene(cls, scene):
+        from psph.units import BinaryUnits
+
+        inj = scene.injection
+        units = BinaryUnits.from_scene(scene)
+        h = scene.kernel.h
+        spacing = inj.spacing * h
+        x_l1 = lagrange_l1(units.primary_mass)
+        apex = np.array([x_l1, 0.0, 0.0])
+        pts = cone_points(apex, inj.aperture, inj.length, spacing, scene.dim)
+        d = pts - apex
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        vel = units.speed_code(inj.velocity) * d
+        # rho_L1 is the density unit: m = rho_L1 (spacing h)^3, in 2D and 1D per area / length
+        mass = spacing ** scene.dim
+        return cls(pts, vel, mass, units.u_code(inj.temperature), h, inj.h_min * spacing)
+
+    def boundary(self, sim, dt_half: float) -> None:
+        """Fill every free injector (one event per step with at least one free)."""
+        self.count("boundary")
+        s = sim.store
+        occ = occupied_injectors(np.ascontiguousarray(s["position"]), self.points, self.h_min,
+                                 self._lo, self._hi)
+        free = sim.domain.sum(occ) == 0.0
+        nfree = int(free.sum())
+        if not nfree:
+            return
+        c = sim.counters
+        event = int(c.get("injection_events", 0))
+        base = int(c.get("id_base", 0))
+        k = np.flatnonzero(free)
+        mine = sim.domain.owns(self.points[k])
+        km = k[mine]
+        s.append({
+            "position": self.points[km], "velocity": self.velocities[km],
+            "mass": np.full(km.size, self.mass), "internal_energy": np.full(km.size, self.u),
+            "smoothing_length": np.full(km.size, self.h),
+            "ids": base + event * self.n_injectors + km.astype(np.int64),
+        })
+        v2 = np.sum(self.velocities[k] ** 2, axis=1)
+        e = self.mass * (0.5 * v2 + self.u + sim.potential(self.points[k]))
+        c["injection_events"] = event + 1
+        c["injected_count"] = int(c.get("injected_count", 0)) + nfree
+        c["injected_mass"] = float(c.get("injected_mass", 0.0)) + self.mass * nfree
+        c["injected_energy"] = float(c.get("injected_energy", 0.0)) + float(e.sum())

@@ -1,0 +1,52 @@
+"""The accretion sphere and the outer sphere (paper section 6.1, a and b).
+
+Particles inside ``accretion_radius`` of the primary (the origin) are accreted,
+particles beyond ``outer_radius`` of it are ejected: both are removed and
+counted, with the mass and the energy m (v^2/2 + u + Phi) they carry out of
+the system (the monitor's open-system budget).  The velocity and internal
+energy counted are the ones predicted for the end of the step, the values the
+particle would have had in the step's energy total.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from psph.physics.terms import Term
+
+
+class Sinks(Term):
+    """``[boundaries] accretion_radius`` and ``outer_radius`` (0: none)."""
+
+    name = "sinks"
+    passes = ("boundary",)
+
+    def __init__(self, accretion_radius: float, outer_radius: float):
+        super().__init__()
+        self.r_acc = float(accretion_radius)
+        self.r_out = float(outer_radius)
+
+    def boundary(self, sim, dt_half: float) -> None:
+        """Remove and count the particles inside the accretion or beyond the outer sphere."""
+        self.count("boundary")
+        s = sim.store
+        pos = s["position"]
+        r2 = np.sum(pos * pos, axis=1)
+        acc = r2 < self.r_acc * self.r_acc if self.r_acc > 0 else np.zeros(s.n, bool)
+        out = ~acc & (r2 > self.r_out * self.r_out) if self.r_out > 0 else np.zeros(s.n, bool)
+        gone = acc | out
+        local = np.zeros(6)
+        if gone.any():
+            m = s["mass"]
+            vel = s["velocity"] + s["acceleration"] * dt_half
+            u = s["internal_energy"] + s["du_dt"] * dt_half
+            e = m * (0.5 * np.sum(vel * vel, axis=1) + u + sim.potential(pos))
+            local[:] = (acc.sum(), m[acc].sum(), e[acc].sum(),
+                        out.sum(), m[out].sum(), e[out].sum())
+        g = sim.domain.sum(local)
+        c = sim.counters
+        for k, (key, val) in enumerate(zip(
+                ("accreted_count", "accreted_mass", "accreted_energy",
+                 "ejected_count", "ejected_mass", "ejected_energy"), g)):
+            c[key] = (int(c.get(key, 0)) + int(round(val))) if k % 3 == 0 else \
+                float(c.get(key, 0.0)) + float(val)
+        s.remove(gone)

@@ -1,0 +1,126 @@
+"""Merging of particles closer than a fraction of h (paper section 5.2).
+
+Two particles a, b with r_ab < f max(h_a, h_b) (``physics.merge_distance`` = f)
+become one at their centre of mass, conserving
+
+    mass      M = m_a + m_b
+    momentum  M V = m_a v_a + m_b v_b
+    energy    M u = m_a u_a + m_b u_b + (1/2) mu |v_a - v_b|^2
+                    + m_a (Phi_a - Phi) + m_b (Phi_b - Phi),   mu = m_a m_b / M
+
+(the kinetic energy of the relative motion, and any external potential
+energy the move to the centre of mass releases, go into heat), so the total
+energy is unchanged to rounding.
+
+Which pairs merge is decided the same way on any rank count: each particle's
+partner is its nearest particle within the merging distance (ties: lower id),
+and only mutual partners merge, so pairs are disjoint.  The owner of the lower
+id writes the merged particle (keeping that id), the owner of the higher id
+removes its particle; both see the pair, since ghosts reach twice the merging
+distance beyond a rank's box.  Fixed (wall) particles never merge.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from psph.physics.terms import Term
+
+GHOST_FIELDS = ("position", "velocity", "mass", "internal_energy", "smoothing_length", "ids",
+                "fixed")
+
+
+def mutual_pairs(pos, h, ids, fixed, fraction, dim):
+    """Rows (a, b) of mutual nearest partners closer than fraction max(h_a, h_b), ids[a] < ids[b]."""
+    n = len(pos)
+    if n < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    reach = fraction * float(h.max())
+    tree = cKDTree(pos[:, :dim])
+    cand = tree.query_pairs(reach * (1.0 + 1e-9), output_type="ndarray")
+    if not len(cand):
+        return np.zeros((0, 2), dtype=np.int64)
+    i, j = cand[:, 0], cand[:, 1]
+    d = pos[i] - pos[j]
+    # the loops' expression, so that every rank decides with the same bits
+    r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+    lim = fraction * np.maximum(h[i], h[j])
+    ok = (r2 < lim * lim) & (ids[i] != ids[j]) & ~fixed[i] & ~fixed[j]
+    i, j, r2 = i[ok], j[ok], r2[ok]
+    if not len(i):
+        return np.zeros((0, 2), dtype=np.int64)
+    me = np.concatenate((i, j))
+    other = np.concatenate((j, i))
+    rr = np.concatenate((r2, r2))
+    order = np.lexsort((ids[other], rr, me))
+    me, other = me[order], other[order]
+    first = np.ones(len(me), dtype=bool)
+    first[1:] = me[1:] != me[:-1]
+    best = np.full(n, -1, dtype=np.int64)
+    best[me[first]] = other[first]
+    a = np.flatnonzero(best >= 0)
+    b = best[a]
+    mutual = ids[best[b]] == ids[a]
+    a, b = a[mutual], b[mutual]
+    low = ids[a] < ids[b]
+    return np.stack((a[low], b[low]), axis=1)
+
+
+def merged_state(pa, pb, potential):
+    """The merged particle of two row dicts (position, velocity, mass, internal_energy)."""
+    ma, mb = pa["mass"], pb["mass"]
+    m = ma + mb
+    x = (ma[:, None] * pa["position"] + mb[:, None] * pb["position"]) / m[:, None]
+    v = (ma[:, None] * pa["velocity"] + mb[:, None] * pb["velocity"]) / m[:, None]
+    dv = pa["velocity"] - pb["velocity"]
+    heat = 0.5 * (ma * mb / m) * np.sum(dv * dv, axis=1)
+    phi = potential(x)
+    release = ma * (potential(pa["position"]) - phi) + mb * (potential(pb["position"]) - phi)
+    u = (ma * pa["internal_energy"] + mb * pb["internal_energy"] + heat + release) / m
+    return x, v, m, u
+
+
+class Merging(Term):
+    """``physics.merging = true``; ``merge_distance`` in units of h."""
+
+    name = "merging"
+    passes = ("boundary",)
+
+    def __init__(self, fraction: float):
+        super().__init__()
+        self.fraction = float(fraction)
+
+    def boundary(self, sim, dt_half: float) -> None:
+        self.count("boundary")
+        s = sim.store
+        hmax = sim.domain.max(float(s["smoothing_length"].max()) if s.n else 0.0)
+        if not hmax > 0:
+            return
+        owned = {k: s[k] for k in GHOST_FIELDS}
+        ghosts = sim.domain.ghost_import(owned, 2.0 * self.fraction * hmax)
+        ext = {k: np.concatenate((owned[k], ghosts[k])) for k in GHOST_FIELDS}
+        pairs = mutual_pairs(ext["position"], ext["smoothing_length"], ext["ids"], ext["fixed"],
+                             self.fraction, sim.dim)
+        a, b = pairs[:, 0], pairs[:, 1]
+        write = a[a < s.n]                       # this rank owns the lower id: the survivor
+        partner = b[a < s.n]
+        drop = b[b < s.n]                        # this rank owns the higher id: removed
+        merged = sim.domain.sum(np.array([float(write.size)]))[0]
+        if not merged:
+            return
+        if write.size:
+            rows_a = {k: ext[k][write] for k in GHOST_FIELDS}
+            rows_b = {k: ext[k][partner] for k in GHOST_FIELDS}
+            x, v, m, u = merged_state(rows_a, rows_b, sim.potential)
+            s["position"][write] = x
+            s["velocity"][write] = v
+            s["mass"][write] = m
+            s["internal_energy"][write] = u
+        if drop.size:
+            mask = np.zeros(s.n, dtype=bool)
+            mask[drop] = True
+            s.remove(mask)
+        sim.domain.wrap(s["position"])
+        sim.counters["merged_count"] = int(sim.counters.get("merged_count", 0)) + int(merged)
+        # a merged particle may sit just outside its rank's box: hand it to its owner
+        sim.domain.migrate(s)

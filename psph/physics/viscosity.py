@@ -1,0 +1,231 @@
+"""Physical (Navier-Stokes shear) viscosity, Flebbe et al. (1994); paper eq. A5-A8.
+
+Velocity gradient (the SPH estimate, gradient pass, after the density):
+
+    G_i^ab = (dv^a/dx^b)_i = (1/rho_i) sum_j m_j (v_j - v_i)^a d_b W_ij
+
+Shear stress, no bulk viscosity (the paper's choice):
+
+    sigma_i = eta_i (G_i + G_i^T - (2/3) tr G_i I),   eta_i = rho_i nu_i
+
+with nu constant (``physics.viscosity = "constant"``, ``nu``) or Shakura &
+Sunyaev's nu = alpha_SS c_s H, H = c_s / Omega_K(r_xy) = r_xy c_s / sqrt(M1 / r_xy)
+(section 6.1; r_xy the cylindrical radius about the primary).
+
+Momentum and energy (the symmetric, conservative SPH form; force pass):
+
+    dv_i^a/dt += sum_j m_j (sigma_i^ab / rho_i^2 + sigma_j^ab / rho_j^2) d_b W_ij
+    du_i/dt   += -(sigma_i^ab / rho_i^2) sum_j m_j (v_i - v_j)^a d_b W_ij = sigma_i : G_i / rho_i
+
+The heating sigma:G / rho = (nu / 2) |G + G^T - (2/3) tr G I|^2 is never
+negative, and because it is computed from the same pairs and velocities as
+the force, the pair sums of m v.dv/dt and m du/dt cancel: the total energy is
+conserved to rounding (tested).  The stress is frame-independent: the
+rotation of the corotating frame only adds an antisymmetric part to G.
+
+Stored per particle: ``velocity_gradient`` (9, row-major a, b),
+``viscous_stress`` = sigma / rho^2 as (xx, yy, zz, xy, xz, yz) (what the
+ghosts carry), ``kinematic_viscosity`` nu.  Time-step limit: C_visc h^2 / nu.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from psph.kernels import GASPHER, kernel_f
+from psph.neighbours import cell_candidates, offset_runs, select_within
+from psph.physics.terms import Term
+
+CONSTANT, SHAKURA_SUNYAEV = 0, 1
+
+
+@njit(cache=True, error_model="numpy")
+def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start, dims, offsets,
+                      code, dim, norm, support):
+    """G_i = (1/rho_i) sum_j m_j (v_j - v_i) (x) grad_i W_ij for the sorted rows ``targets``.
+
+    ``rho_t`` is the density of each target (target order).  Returns (n, 9).
+    A particle with no neighbour (rho = 0) gets G = 0.
+    """
+    n = targets.size
+    out = np.zeros((n, 9))
+    singular = code == GASPHER and dim > 1
+    runs = offset_runs(offsets)
+    npart = pos.shape[0]
+    cand_row = np.empty(npart, dtype=np.int64)
+    cand_pos = np.empty((3, npart))
+    rows = np.empty(npart, dtype=np.int64)
+    dist2 = np.empty(npart)
+    g = np.zeros(9)
+    last = (-1, -1, -1)
+    nc = 0
+    for t in range(n):
+        i = targets[t]
+        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
+        if cell != last:
+            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
+                                 cand_row, cand_pos)
+            last = cell
+        hi = h[i]
+        cut2 = (support * hi) * (support * hi)
+        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
+                          rows, dist2)
+        for c in range(9):
+            g[c] = 0.0
+        for k in range(m):
+            j = rows[k]
+            r2 = dist2[k]
+            if j == i or (r2 == 0.0 and singular) or r2 == 0.0:
+                continue
+            f = mass[j] * kernel_f(code, dim, r2, hi, norm, support)
+            d0 = pos[i, 0] - pos[j, 0]
+            d1 = pos[i, 1] - pos[j, 1]
+            d2 = pos[i, 2] - pos[j, 2]
+            for a in range(3):
+                dv = vel[j, a] - vel[i, a]
+                g[3 * a] += dv * f * d0
+                g[3 * a + 1] += dv * f * d1
+                g[3 * a + 2] += dv * f * d2
+        if rho_t[t] > 0.0:
+            for c in range(9):
+                out[t, c] = g[c] / rho_t[t]
+    return out
+
+
+@njit(cache=True)
+def stress_and_heating(grad, nu, rho, out_stress, out_dudt):
+    """sigma / rho^2 = nu S / rho with S = G + G^T - (2/3) tr G I, and du/dt = nu S:G."""
+    for i in range(grad.shape[0]):
+        g = grad[i]
+        tr = (g[0] + g[4] + g[8]) / 3.0
+        sxx = 2.0 * (g[0] - tr)
+        syy = 2.0 * (g[4] - tr)
+        szz = 2.0 * (g[8] - tr)
+        sxy = g[1] + g[3]
+        sxz = g[2] + g[6]
+        syz = g[5] + g[7]
+        heat = sxx * g[0] + syy * g[4] + szz * g[8] + sxy * (g[1] + g[3]) \
+            + sxz * (g[2] + g[6]) + syz * (g[5] + g[7])
+        out_dudt[i] = nu[i] * heat
+        c = nu[i] / rho[i] if rho[i] > 0.0 else 0.0
+        out_stress[i, 0] = c * sxx
+        out_stress[i, 1] = c * syy
+        out_stress[i, 2] = c * szz
+        out_stress[i, 3] = c * sxy
+        out_stress[i, 4] = c * sxz
+        out_stress[i, 5] = c * syz
+
+
+@njit(cache=True, error_model="numpy")
+def viscous_forces(targets, pos, mass, h, stress, cell_coord, cell_start, dims, offsets,
+                   code, dim, norm, support):
+    """a_i = sum_j m_j (S_i + S_j) . grad_i W_ij with S = sigma / rho^2 (packed 6)."""
+    n = targets.size
+    acc = np.zeros((n, 3))
+    singular = code == GASPHER and dim > 1
+    runs = offset_runs(offsets)
+    npart = pos.shape[0]
+    cand_row = np.empty(npart, dtype=np.int64)
+    cand_pos = np.empty((3, npart))
+    rows = np.empty(npart, dtype=np.int64)
+    dist2 = np.empty(npart)
+    last = (-1, -1, -1)
+    nc = 0
+    for t in range(n):
+        i = targets[t]
+        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
+        if cell != last:
+            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
+                                 cand_row, cand_pos)
+            last = cell
+        hi = h[i]
+        cut2 = (support * hi) * (support * hi)
+        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
+                          rows, dist2)
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for k in range(m):
+            j = rows[k]
+            r2 = dist2[k]
+            if j == i or (r2 == 0.0 and singular) or r2 == 0.0:
+                continue
+            f = mass[j] * kernel_f(code, dim, r2, hi, norm, support)
+            d0 = (pos[i, 0] - pos[j, 0]) * f
+            d1 = (pos[i, 1] - pos[j, 1]) * f
+            d2 = (pos[i, 2] - pos[j, 2]) * f
+            sxx = stress[i, 0] + stress[j, 0]
+            syy = stress[i, 1] + stress[j, 1]
+            szz = stress[i, 2] + stress[j, 2]
+            sxy = stress[i, 3] + stress[j, 3]
+            sxz = stress[i, 4] + stress[j, 4]
+            syz = stress[i, 5] + stress[j, 5]
+            ax += sxx * d0 + sxy * d1 + sxz * d2
+            ay += sxy * d0 + syy * d1 + syz * d2
+            az += sxz * d0 + syz * d1 + szz * d2
+        acc[t, 0] = ax
+        acc[t, 1] = ay
+        acc[t, 2] = az
+    return acc
+
+
+def shakura_sunyaev_nu(alpha, sound_speed, pos, m1):
+    """nu = alpha c_s H, H = r_xy c_s / sqrt(M1 / r_xy) (paper section 6.1)."""
+    rxy = np.sqrt(pos[:, 0] ** 2 + pos[:, 1] ** 2)
+    return alpha * sound_speed * sound_speed * rxy * np.sqrt(rxy / m1)
+
+
+class PhysicalViscosity(Term):
+    """``physics.viscosity = "constant" | "shakura_sunyaev"`` (with alpha_ss > 0)."""
+
+    name = "viscosity"
+    fields = ("velocity_gradient", "viscous_stress", "kinematic_viscosity")
+    passes = ("gradient", "force", "timestep")
+    ghost_fields = ("viscous_stress",)
+
+    def __init__(self, kind: str, nu: float, alpha: float, m1: float, courant: float):
+        super().__init__()
+        self.kind = SHAKURA_SUNYAEV if kind == "shakura_sunyaev" else CONSTANT
+        self.nu = float(nu)
+        self.alpha = float(alpha)
+        self.m1 = float(m1)
+        self.courant = float(courant)
+
+    def gradient(self, store, ctx, vel_sorted, du_dt):
+        """G, nu, sigma / rho^2 and the viscous heating of the owned particles."""
+        self.count("gradient")
+        k = ctx.kernel
+        grad = velocity_gradient(ctx.targets, ctx.pos, vel_sorted, ctx.mass, ctx.h,
+                                 store["density"][ctx.perm], ctx.cell_coord, ctx.cell_start,
+                                 ctx.dims, ctx.offsets, k.code, k.dim, k.norm, k.support)
+        store["velocity_gradient"][ctx.perm] = grad
+        if self.kind == CONSTANT:
+            store["kinematic_viscosity"] = self.nu
+        else:
+            store["kinematic_viscosity"] = shakura_sunyaev_nu(
+                self.alpha, store["sound_speed"], store["position"], self.m1)
+        heat = np.empty(store.n)
+        stress = store["viscous_stress"]
+        stress_and_heating(store["velocity_gradient"], store["kinematic_viscosity"],
+                           store["density"], stress, heat)
+        du_dt += heat
+
+    def force(self, store, ctx, ghosts, acc):
+        """Add the viscous acceleration of the owned particles to ``acc`` (store order)."""
+        self.count("force")
+        k = ctx.kernel
+        stress = np.concatenate((store["viscous_stress"], ghosts["viscous_stress"]))[ctx.order]
+        a = viscous_forces(ctx.targets, ctx.pos, ctx.mass, ctx.h, np.ascontiguousarray(stress),
+                           ctx.cell_coord, ctx.cell_start, ctx.dims, ctx.offsets,
+                           k.code, k.dim, k.norm, k.support)
+        acc[ctx.perm] += a
+
+    def timestep(self, store) -> float:
+        self.count("timestep")
+        nu = store["kinematic_viscosity"]
+        if not store.n or not (nu > 0).any():
+            return math.inf
+        with np.errstate(divide="ignore"):
+            return float(np.min(self.courant * store["smoothing_length"] ** 2 / nu))

@@ -1,0 +1,94 @@
+"""Code units of a close binary, and the conversions a disc scene needs (DESIGN section 3).
+
+Code units: G (M1 + M2) = 1, separation d = 1, so the orbital angular
+velocity is 1 and the period 2 pi.  The gas does not self-gravitate, so its
+density scale is free: rho0 is the density at L1 (the paper's 1e-9 g/cm^3),
+and the gas mass unit is rho0 d^3.
+
+    velocity        v0 = sqrt(G (M1 + M2) / d)
+    time            d / v0
+    specific energy v0^2
+    temperature     T0 = (gamma - 1) v0^2 m_p / k_B   (u = T / T0, mean molecular weight 1)
+    mass rate       rho0 d^2 v0  (the paper's rho0 h^3 d^2 v0 per particle of mass h^3)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+#: cgs constants (CODATA 2018; solar mass IAU nominal G M / G)
+G_CGS = 6.67430e-8
+MSUN_G = 1.98841e33
+M_PROTON_G = 1.67262192e-24
+K_BOLTZMANN = 1.380649e-16
+KM_S = 1.0e5
+
+
+@dataclass(frozen=True)
+class BinaryUnits:
+    """The cgs value of each code unit for a binary of masses m1, m2 (solar) at d (cm)."""
+
+    m1_msun: float
+    m2_msun: float
+    separation_cm: float
+    density_cgs: float
+    gamma: float
+
+    @property
+    def velocity(self) -> float:
+        """v0 in cm/s."""
+        return math.sqrt(G_CGS * (self.m1_msun + self.m2_msun) * MSUN_G / self.separation_cm)
+
+    @property
+    def time(self) -> float:
+        """d / v0 in s (the orbital period is 2 pi of these)."""
+        return self.separation_cm / self.velocity
+
+    @property
+    def length(self) -> float:
+        return self.separation_cm
+
+    @property
+    def mass(self) -> float:
+        """Gas mass unit rho0 d^3 in g."""
+        return self.density_cgs * self.separation_cm ** 3
+
+    @property
+    def temperature(self) -> float:
+        """T0 = (gamma - 1) v0^2 m_p / k_B in K: u = T / T0."""
+        return (self.gamma - 1.0) * self.velocity ** 2 * M_PROTON_G / K_BOLTZMANN
+
+    @property
+    def mass_rate(self) -> float:
+        """g/s per code unit of mass per code unit of time (rho0 d^2 v0)."""
+        return self.mass / self.time
+
+    @property
+    def primary_mass(self) -> float:
+        """M1 / (M1 + M2): the primary's mass in code units."""
+        return self.m1_msun / (self.m1_msun + self.m2_msun)
+
+    def speed_code(self, km_s: float) -> float:
+        return km_s * KM_S / self.velocity
+
+    def u_code(self, temperature_k: float) -> float:
+        return temperature_k / self.temperature
+
+    def temperature_k(self, u_code):
+        return u_code * self.temperature
+
+    def cgs(self) -> dict:
+        """The five SWIFT snapshot units (mass, length, time, current, temperature) in cgs."""
+        return {"mass": self.mass, "length": self.length, "time": self.time,
+                "current": 1.0, "temperature": 1.0}
+
+    @classmethod
+    def from_scene(cls, scene) -> "BinaryUnits | None":
+        """The units of a scene with ``[gravity] kind = "binary"`` (Scene or dict); else None."""
+        d = scene.to_dict() if hasattr(scene, "to_dict") else scene
+        g = d.get("gravity", {})
+        if g.get("kind") != "binary":
+            return None
+        return cls(float(g["m1"]), float(g["m2"]), float(g["separation"]),
+                   float(d.get("injection", {}).get("density", 1e-9)),
+                   float(d.get("eos", {}).get("gamma", 5.0 / 3.0)))
