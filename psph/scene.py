@@ -96,6 +96,9 @@ SCHEMA = {
         "nu": Key(NUMBER, 0.0, non_negative, doc="kinematic viscosity for viscosity = constant"),
         "alpha_ss": Key(NUMBER, 1.0, in_range(0.0, 10.0),
                         doc="Shakura-Sunyaev alpha (nu = alpha c_s H); 0 switches the term off"),
+        "viscosity_min_neighbours": Key(int, 0, non_negative,
+                                        doc="particles with fewer neighbours get no physical "
+                                            "viscosity (an unresolved gradient); 0: all"),
         "merging": Key(bool, False, doc="merge particles closer than merge_distance h"),
         "merge_distance": Key(NUMBER, 0.1, in_range(0.0, 1.0, lo_open=True),
                               doc="merging distance in units of h"),
@@ -131,6 +134,8 @@ SCHEMA = {
         "dt_max": Key(NUMBER, math.inf, positive),
         "viscous": Key(NUMBER, 0.125, in_range(0.0, 1.0, lo_open=True),
                        doc="viscous limit dt <= viscous h^2 / nu"),
+        "energy": Key(NUMBER, 0.0, in_range(0.0, 1.0),
+                      doc="internal-energy limit dt <= energy u / |du/dt|; 0: off"),
     },
     "boundaries": {
         "periodic": Key(list, [], doc='periodic axes, e.g. ["x", "y"]'),

@@ -52,6 +52,7 @@ class Physics:
     courant: float
     force: float
     dt_max: float
+    energy: float
     cells_per_cutoff: int
     volume_self_term: bool = False
     isolated_ballistic: bool = False
@@ -74,6 +75,7 @@ class Physics:
             courant=scene.time.courant,
             force=scene.time.force,
             dt_max=scene.time.dt_max,
+            energy=scene.time.energy,
             cells_per_cutoff=k.cells_per_cutoff,
             volume_self_term=k.self_term == "volume",
             isolated_ballistic=scene.physics.isolated_particles == "ballistic",
@@ -279,7 +281,8 @@ class Simulation:
                 "'ballistic' for free-edge flows")
 
     def next_dt(self) -> float:
-        """Global time step: min(C_cour h / v_sig, C_force sqrt(h / |a|), the terms' limits, dt_max)."""
+        """Global time step: min(C_cour h / v_sig, C_force sqrt(h / |a|), C_u u / |du/dt|,
+        the terms' limits (viscous: C_visc h^2 / nu), dt_max)."""
         s = self.store
         ph = self.physics
         dt = ph.dt_max
@@ -292,6 +295,12 @@ class Simulation:
                 amag = np.sqrt(np.sum(s["acceleration"] ** 2, axis=1))[move]
                 if amag.size and amag.max() > 0:
                     dt = min(dt, float(np.min(ph.force * np.sqrt(h[move] / amag))))
+                if ph.energy > 0:
+                    rate = np.abs(s["du_dt"])
+                    hot = (rate > 0) & (s["internal_energy"] > 0)
+                    if hot.any():
+                        dt = min(dt, float(np.min(ph.energy * s["internal_energy"][hot]
+                                                  / rate[hot])))
             for t in self._pass["timestep"][1:]:
                 dt = min(dt, t.timestep(s))
         dt = self.domain.min(dt)

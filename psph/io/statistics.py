@@ -11,6 +11,10 @@ Columns, in order (``COLUMNS``):
 - ``injected_mass, injected_energy, accreted_mass, accreted_energy, ejected_mass,
   ejected_energy``: cumulative open-system budget, from ``sim.counters``
 - ``energy_budget_error``: E - E0 - (E_in - E_out), E_out = accreted + ejected
+- ``injected_count, accreted_count, ejected_count, merged_count``: cumulative
+  particle counts (merged: merges done, each removing one particle)
+- ``bound``: particles whose mechanical Jacobi energy v^2/2 + Phi_eff is below
+  Phi_eff(L1) (binary), or with v^2/2 + Phi < 0 (point mass); n without gravity
 - ``energy_error``: the same over |E0| + |E_in| (for a closed system (E - E0)/|E0|)
 - ``energy_error_rate``: the paper's energy error propagator (dE/dt)/E (section
   6.3): the change of E - E_in + E_out since the previous line over the
@@ -26,10 +30,13 @@ import numpy as np
 BUDGET = ("injected_mass", "injected_energy", "accreted_mass", "accreted_energy",
           "ejected_mass", "ejected_energy")
 
+#: cumulative particle counts of the open boundaries and merging (``sim.counters``)
+COUNTS = ("injected_count", "accreted_count", "ejected_count", "merged_count")
+
 COLUMNS = ("step", "time", "dt", "n", "mass", "kinetic", "thermal", "potential", "total",
            "energy_error", "energy_error_rate", "px", "py", "pz",
            "wall_px", "wall_py", "wall_pz", "momentum_error", "lx", "ly", "lz") + BUDGET + (
-           "energy_budget_error",)
+           "energy_budget_error",) + COUNTS + ("bound",)
 
 
 class StatisticsMonitor:
@@ -117,6 +124,8 @@ class StatisticsMonitor:
             "wall_px": sim.wall_impulse[0], "wall_py": sim.wall_impulse[1],
             "wall_pz": sim.wall_impulse[2], "momentum_error": perr,
             "lx": lx, "ly": ly, "lz": lz, **budget, "energy_budget_error": open_err,
+            **{k: int(c.get(k, 0)) for k in COUNTS},
+            "bound": t["bound"] if getattr(sim, "term", None) and sim.term("gravity") else t["n"],
         }
         self.rows.append(row)
         if self.path and self.rank == 0:

@@ -157,6 +157,29 @@ def volume_self_term(rho_others, mass, h, dim):
 
 
 @njit(cache=True)
+def _bisect_self_term(s, mass, h, dim, unit_ball):
+    """The root of rho erfc(R(rho)/h) = s by bisection (the increasing F has one root)."""
+    lo = s
+    hi = 2.0 * s
+    for _ in range(2000):
+        x = (mass / (hi * unit_ball)) ** (1.0 / dim) / h
+        if hi * math.erfc(x) >= s:
+            break
+        lo = hi
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        x = (mass / (mid * unit_ball)) ** (1.0 / dim) / h
+        if mid * math.erfc(x) < s:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-15 * hi:
+            break
+    return 0.5 * (lo + hi)
+
+
+@njit(cache=True)
 def _volume_self_term(others, mass, h, dim, unit_ball):
     out = np.empty_like(others)
     two_over_sqrt_pi = 2.0 / math.sqrt(math.pi)
@@ -175,6 +198,11 @@ def _volume_self_term(others, mass, h, dim, unit_ball):
                 lo = rho
             # dF/drho = erfc(x) + (2/sqrt(pi)) exp(-x^2) x / d  (> 0)
             df = e + two_over_sqrt_pi * math.exp(-x * x) * x / dim
+            if not df > 0.0:
+                # a particle with only distant neighbours: erfc underflows and
+                # Newton has no slope; bracket the root and bisect instead
+                rho = _bisect_self_term(s, mass[i], h[i], dim, unit_ball)
+                break
             new = rho - f / df
             if new <= lo:      # Newton overshot below the bracket: bisect towards it
                 new = 0.5 * (lo + rho)

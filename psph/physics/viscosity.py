@@ -25,7 +25,16 @@ rotation of the corotating frame only adds an antisymmetric part to G.
 
 Stored per particle: ``velocity_gradient`` (9, row-major a, b),
 ``viscous_stress`` = sigma / rho^2 as (xx, yy, zz, xy, xz, yz) (what the
-ghosts carry), ``kinematic_viscosity`` nu.  Time-step limit: C_visc h^2 / nu.
+ghosts carry), ``kinematic_viscosity`` nu.  Time-step limit: C_visc h^2 / (nu s), s
+the operator's stiffness (:func:`velocity_gradient`).
+
+A particle with fewer than ``physics.viscosity_min_neighbours`` neighbours
+gets nu = 0 (no stress of its own; its neighbours' stresses still act on it,
+so momentum and energy stay conserved pair by pair).  With a constant h a
+diverging free stream thins out to a few neighbours per particle; there the
+SPH gradient is dominated by one or two pairs, and the Shakura-Sunyaev nu,
+which grows with c_s^2, turns that noise into a heating runaway (measured:
+u from 0.04 to 70 within 0.05 time units at 2 to 8 neighbours, docs/disc.md).
 """
 from __future__ import annotations
 
@@ -46,11 +55,17 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
                       code, dim, norm, support):
     """G_i = (1/rho_i) sum_j m_j (v_j - v_i) (x) grad_i W_ij for the sorted rows ``targets``.
 
-    ``rho_t`` is the density of each target (target order).  Returns (n, 9).
-    A particle with no neighbour (rho = 0) gets G = 0.
+    ``rho_t`` is the density of each target (target order).  Returns G (n, 9)
+    and the stiffness s_i = -(1/(d rho_i)) sum_j m_j r_ij^2 (dW/dr / r): the
+    trace of sum_j (m_j/rho_i) (x_j - x_i) (x) grad_i W_ij over d, which is 1
+    for a well-sampled kernel and grows as 2 q^2 / d when the neighbours sit
+    in the kernel's tail (a thinned free stream).  The viscous operator is
+    stiffer by that factor, so the time-step limit divides by it.
+    A particle with no neighbour (rho = 0) gets G = 0 and s = 1.
     """
     n = targets.size
     out = np.zeros((n, 9))
+    stiff = np.ones(n)
     singular = code == GASPHER and dim > 1
     runs = offset_runs(offsets)
     npart = pos.shape[0]
@@ -74,6 +89,7 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
                           rows, dist2)
         for c in range(9):
             g[c] = 0.0
+        tr = 0.0
         for k in range(m):
             j = rows[k]
             r2 = dist2[k]
@@ -83,6 +99,7 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
             d0 = pos[i, 0] - pos[j, 0]
             d1 = pos[i, 1] - pos[j, 1]
             d2 = pos[i, 2] - pos[j, 2]
+            tr -= f * r2
             for a in range(3):
                 dv = vel[j, a] - vel[i, a]
                 g[3 * a] += dv * f * d0
@@ -91,7 +108,8 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
         if rho_t[t] > 0.0:
             for c in range(9):
                 out[t, c] = g[c] / rho_t[t]
-    return out
+            stiff[t] = max(tr / (dim * rho_t[t]), 1.0)
+    return out, stiff
 
 
 @njit(cache=True)
@@ -185,8 +203,11 @@ class PhysicalViscosity(Term):
     passes = ("gradient", "force", "timestep")
     ghost_fields = ("viscous_stress",)
 
-    def __init__(self, kind: str, nu: float, alpha: float, m1: float, courant: float):
+    def __init__(self, kind: str, nu: float, alpha: float, m1: float, courant: float,
+                 min_neighbours: int = 0):
         super().__init__()
+        self.min_neighbours = int(min_neighbours)
+        self._dt = math.inf
         self.kind = SHAKURA_SUNYAEV if kind == "shakura_sunyaev" else CONSTANT
         self.nu = float(nu)
         self.alpha = float(alpha)
@@ -197,7 +218,7 @@ class PhysicalViscosity(Term):
         """G, nu, sigma / rho^2 and the viscous heating of the owned particles."""
         self.count("gradient")
         k = ctx.kernel
-        grad = velocity_gradient(ctx.targets, ctx.pos, vel_sorted, ctx.mass, ctx.h,
+        grad, stiff = velocity_gradient(ctx.targets, ctx.pos, vel_sorted, ctx.mass, ctx.h,
                                  store["density"][ctx.perm], ctx.cell_coord, ctx.cell_start,
                                  ctx.dims, ctx.offsets, k.code, k.dim, k.norm, k.support)
         store["velocity_gradient"][ctx.perm] = grad
@@ -206,6 +227,16 @@ class PhysicalViscosity(Term):
         else:
             store["kinematic_viscosity"] = shakura_sunyaev_nu(
                 self.alpha, store["sound_speed"], store["position"], self.m1)
+        if self.min_neighbours:
+            # an SPH velocity gradient from a handful of neighbours is noise, and
+            # nu ~ c_s^2 heats on it without bound: such particles get no stress
+            store["kinematic_viscosity"][store["neighbours"] < self.min_neighbours] = 0.0
+        nu = store["kinematic_viscosity"]
+        self._dt = math.inf
+        if store.n and (nu > 0).any():
+            h2 = store["smoothing_length"][ctx.perm] ** 2
+            with np.errstate(divide="ignore"):
+                self._dt = float(np.min(self.courant * h2 / (nu[ctx.perm] * stiff)))
         heat = np.empty(store.n)
         stress = store["viscous_stress"]
         stress_and_heating(store["velocity_gradient"], store["kinematic_viscosity"],
@@ -223,9 +254,6 @@ class PhysicalViscosity(Term):
         acc[ctx.perm] += a
 
     def timestep(self, store) -> float:
+        """min C_visc h^2 / (nu s) of the last gradient pass (s: the stiffness above)."""
         self.count("timestep")
-        nu = store["kinematic_viscosity"]
-        if not store.n or not (nu > 0).any():
-            return math.inf
-        with np.errstate(divide="ignore"):
-            return float(np.min(self.courant * store["smoothing_length"] ** 2 / nu))
+        return self._dt
