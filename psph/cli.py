@@ -68,6 +68,20 @@ def _parser() -> argparse.ArgumentParser:
     i = sub.add_parser("info", help="summarise a snapshot or a checkpoint")
     i.add_argument("file")
 
+    pl = sub.add_parser("plot", help="PNGs of a run's last snapshot into RUN_DIR/plots/",
+                        description="A disc run gets the paper's Figs. 2-5 and a swiftsimio "
+                        "surface-density map; a shock tube the psph compare plot.")
+    pl.add_argument("run_dir", help="run directory (the --out of psph run)")
+    pl.add_argument("--window", type=_time, metavar="DT",
+                    help="disc rate window in code time (default: the last quarter of the run)")
+
+    rp = sub.add_parser("report", help="a disc run's rates, slopes, spread and EEPR")
+    rp.add_argument("run_dir", help="run directory (the --out of psph run)")
+    rp.add_argument("--window", type=_time, metavar="DT",
+                    help="rate window in code time (default: the last quarter of the run)")
+    rp.add_argument("--json", nargs="?", const="", metavar="PATH",
+                    help="also write the numbers as JSON (default PATH: RUN_DIR/report.json)")
+
     b = sub.add_parser("bench", help="pair-interaction throughput of the density and force loops")
     b.add_argument("--quick", action="store_true", help="small problem sizes")
     b.add_argument("--out", default="benchmarks/results", help="directory for the results")
@@ -153,6 +167,18 @@ def _dispatch(args) -> int:
     if args.command == "info":
         from psph.io.info import snapshot_info
         print(snapshot_info(args.file))
+        return 0
+    if args.command == "plot":
+        from psph.analysis.disc_plots import plot_run
+        print("\n".join(plot_run(args.run_dir, window=args.window)))
+        return 0
+    if args.command == "report":
+        from psph.analysis.disc import disc_report, format_disc_report, write_report_json
+        rep = disc_report(args.run_dir, window=args.window)
+        print(format_disc_report(rep))
+        if args.json is not None:
+            path = args.json or os.path.join(args.run_dir, "report.json")
+            print(f"json       {write_report_json(rep, path)}")
         return 0
     if args.command == "bench":
         from psph.bench import run_loop_benchmark
