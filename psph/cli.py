@@ -2,13 +2,20 @@
 
 Errors the user can fix (a bad scene, a missing file, an unwritable output
 directory) print one line, ``psph: error: ...``, and exit with status 2.
+Under MPI any error, on any rank, is printed once and ends every rank
+(``MPI_Abort``, status 2) instead of leaving the others waiting in a collective
+call: see :func:`_end_every_rank` and docs/cluster.md.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import math
 import os
 import sys
+import time
+import traceback
 
 
 def _world_size() -> int:
@@ -16,6 +23,40 @@ def _world_size() -> int:
         if var in os.environ:
             return int(os.environ[var])
     return 1
+
+
+def _world_rank() -> int:
+    for var in ("OMPI_COMM_WORLD_RANK", "PMI_RANK", "PMIX_RANK", "MPI_LOCALRANKID"):
+        if var in os.environ:
+            return int(os.environ[var])
+    return 0
+
+
+#: how long a rank other than 0 waits for rank 0 to report an error that every
+#: rank raised the same way (rank 0 prints it and ends the job first)
+SAME_ERROR_GRACE_S = 5.0
+
+
+def _end_every_rank(exc, same_on_every_rank=False, text=None):
+    """Under MPI: print ``exc`` once, then ``MPI_Abort`` every rank (exit status 2).
+
+    A rank that returned normally would wait in ``MPI_Finalize`` (or in the
+    collective call its partners are in) for ranks that never come: the job
+    would hang until its wall time.  An error that every rank raises the same
+    way (a bad scene, or one the ranks agreed on: ``exc.on_every_rank``) is
+    printed by rank 0; any other by the rank that raised it, naming the rank.
+    """
+    from mpi4py import MPI  # initialises MPI when the error came first: Abort needs it
+
+    comm = MPI.COMM_WORLD
+    rank = comm.Get_rank()
+    if rank != 0 and (same_on_every_rank or getattr(exc, "on_every_rank", False)):
+        time.sleep(SAME_ERROR_GRACE_S)  # rank 0 says it and ends the job meanwhile
+    where = f" (rank {rank})" if rank else ""
+    print(f"psph: error{where}: {exc if text is None else text}", file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    comm.Abort(2)
 
 
 def _count(text: str) -> int:
@@ -120,7 +161,12 @@ def _restore_signals(old):
 
 
 def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
+    if _world_size() > 1 and _world_rank() != 0:
+        # every rank parses the same arguments: rank 0 alone prints usage errors and --help
+        with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+            args = _parser().parse_args(argv)
+    else:
+        args = _parser().parse_args(argv)
     old = _catch_stop_signals_early() if args.command in ("run", "resume") else {}
     try:
         return _main(args)
@@ -138,6 +184,8 @@ def _main(args) -> int:
     try:
         return _dispatch(args)
     except (SceneError, OutputError, SnapshotError, SimulationError, CheckpointError) as exc:
+        if _world_size() > 1:
+            _end_every_rank(exc, same_on_every_rank=isinstance(exc, SceneError))
         print(f"psph: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:
@@ -147,6 +195,13 @@ def _main(args) -> int:
     except KeyboardInterrupt:
         print("psph: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if _world_size() > 1:
+            if isinstance(exc, OSError):  # a full disk, a permission: the message says it
+                _end_every_rank(exc)
+            traceback.print_exc()  # not the user's to fix: keep the traceback
+            _end_every_rank(exc, text=f"{type(exc).__name__}: {exc}")
+        raise
 
 
 def _dispatch(args) -> int:
