@@ -12,6 +12,10 @@ monitor, the snapshot writer and the checkpoint writer.  SIGTERM and SIGUSR1
 (a batch system's "your wall time is nearly up") set a flag; after the step
 in progress, a checkpoint is written and the run returns with
 ``RunSummary.interrupted`` set (``psph`` then exits with status 0).
+
+A step that raises a SimulationError, or leaves a NaN or an inf in the state
+(:mod:`psph.guards`), ends the run with a checkpoint of the state the step
+started from, when every rank can take part in writing it (docs/stability.md).
 """
 from __future__ import annotations
 
@@ -20,16 +24,19 @@ import signal
 import sys
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
-from psph.io.checkpoint import (CheckpointError, CheckpointWriter, newest_valid_checkpoint,
-                                read_checkpoint)
+from psph.guards import (InjectedFailure, every_rank_arrives, failure_wait_seconds,
+                         non_finite_state)
+from psph.io.checkpoint import (CheckpointError, CheckpointWriter, StateCopy, list_checkpoints,
+                                newest_valid_checkpoint, read_checkpoint)
 from psph.io.output import SnapshotWriter
 from psph.io.progress import Progress
 from psph.io.statistics import StatisticsMonitor
 from psph.particles import ParticleStore
-from psph.simulation import Simulation
+from psph.simulation import Simulation, SimulationError
 
 #: signals that ask for a checkpoint and a clean exit
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGUSR1)
@@ -181,7 +188,9 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
     if size > 1:
         path, err = comm.bcast((path, err), root=0)
     if err:
-        raise CheckpointError(err)
+        exc = CheckpointError(err)
+        exc.on_every_rank = True  # rank 0's verdict, broadcast: the CLI prints it once
+        raise exc
     head = read_checkpoint(path, verify=False, particles=False)
     if out_dir is None:
         d = os.path.dirname(os.path.abspath(path))
@@ -261,18 +270,43 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
     interrupted = ""
     # tests: rank 0 signals itself at this step, as a batch system's pre-timeout signal would
     test_stop = int(os.environ.get("PSPH_TEST_SIGNAL_AT_STEP", "-1"))
+    fail = InjectedFailure.from_env(rank)
+    fail.install(sim)
+    comm = getattr(sim.domain, "comm", None)
+    # ranks agree on a failure over a communicator of their own (docs/stability.md)
+    fail_comm = comm.Dup() if comm is not None and comm.Get_size() > 1 else None
+    bad = non_finite_state(sim, rank)
+    if sim.domain.sum(np.array([float(bool(bad))]))[0] > 0:
+        err = _agreed_error(fail_comm, bad)
+        err.args = (f"the state the run starts from is not finite: {err}",)
+        raise err
+    step_seconds = 0.0
     with _StopRequest() as stop:
         while sim.time < t_end * (1 - 1e-12) and (steps is None or sim.step_count < steps):
             limit = min(t_end, snaps.time_limit()) - sim.time
-            sim.step(limit)
+            good = StateCopy(sim, handlers)  # the checkpoint if this step fails
+            t0 = time.perf_counter()
+            try:
+                sim.step(limit)
+            except SimulationError as exc:
+                _stop_after_failure(str(exc), good, ckpt, t_end, out_dir, fail_comm,
+                                    failure_wait_seconds(step_seconds), everyone_here=False)
+            step_seconds = time.perf_counter() - t0
             if sim.step_count == test_stop and rank == 0:
                 os.kill(os.getpid(), signal.SIGUSR1)
+            fail.after_step(sim)
+            bad = non_finite_state(sim, rank)
+            # one reduction: did any rank get a signal, is any rank's wall clock due,
+            # does any rank hold a NaN or an inf (the time-step minimum would drop it)
+            flags = sim.domain.sum(np.array([float(stop.signum > 0), float(ckpt.hours_due()),
+                                             float(bool(bad))]))
+            if flags[2] > 0:
+                _stop_after_failure(bad, good, ckpt, t_end, out_dir, fail_comm, 0.0,
+                                    everyone_here=True)
             if stats.due(sim):
                 row = stats.record(sim)
             if snaps.due(sim) and sim.time < t_end * (1 - 1e-12):
-                snaps.write(sim)
-            # one reduction: did any rank get a signal, is any rank's wall clock due
-            flags = sim.domain.sum(np.array([float(stop.signum > 0), float(ckpt.hours_due())]))
+                _write_snapshot(snaps, sim, fail)
             if flags[0] > 0 or flags[1] > 0 or ckpt.due(sim):
                 ckpt.write(sim, handlers, t_end)
             if flags[0] > 0:
@@ -285,8 +319,10 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
             ckpt.write(sim, handlers, t_end)
             if stats.last_step != sim.step_count:
                 row = stats.record(sim)
-            snaps.write(sim)
+            _write_snapshot(snaps, sim, fail)
             _mark_finished(out_dir, rank, sim)
+    if fail_comm is not None:
+        fail_comm.Free()
     if row is None:  # interrupted before the first line of a resumed run
         row = {"energy_error": float("nan"), "momentum_error": float("nan"), "n": sim.store.n,
                "energy_error_rate": float("nan")}
@@ -297,7 +333,65 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
                       ckpt.paths[-1] if ckpt.paths else "", interrupted, start_step)
 
 
+def _write_snapshot(snaps, sim, fail):
+    fail.before_snapshot(sim, os.path.join(snaps.out_dir, f"snapshot_{snaps.index:04d}.h5"))
+    return snaps.write(sim)
+
+
+def _agreed_error(fail_comm, message):
+    """The SimulationError every rank raises: the first failing rank's message.
+
+    Only called where every rank takes part (after a reduction, or once
+    :func:`psph.guards.every_rank_arrives` said so).
+    """
+    if fail_comm is None:
+        return SimulationError(message)
+    found = [(r, m) for r, m in enumerate(fail_comm.allgather(message)) if m]
+    r, text = found[0]
+    if len({m for _, m in found}) > 1:
+        text = f"rank {r}: {text} (and {len(found) - 1} other rank(s) failed too)"
+    exc = SimulationError(text)
+    exc.on_every_rank = True  # the same text on every rank: the CLI prints it once
+    return exc
+
+
+def _stop_after_failure(message, good, ckpt, t_end, out_dir, fail_comm, wait_s, everyone_here):
+    """Checkpoint the state the failed step started from (``good``), then raise.
+
+    ``everyone_here``: every rank called this (a failure found after the
+    step's reduction).  Otherwise, under MPI, the ranks first agree that every
+    rank failed in this step; when some rank is still inside the step no
+    collective write is possible, and this rank raises its own error alone
+    (the CLI then aborts every rank).
+    """
+    if fail_comm is not None and not everyone_here and not every_rank_arrives(fail_comm, wait_s):
+        newest = list_checkpoints(ckpt.dir)
+        raise SimulationError(
+            f"{message}; the other ranks are still inside the step, so no checkpoint of the "
+            "state before it can be written; the newest checkpoint is "
+            f"{newest[-1] if newest else 'none'}") from None
+    err = _agreed_error(fail_comm, message)
+    if fail_comm is not None:
+        # the checkpoint's collective calls go over fail_comm: some rank may have left the
+        # step with a call on the domain's communicator that the others never made
+        good.domain = SimpleNamespace(comm=fail_comm)
+    try:
+        path = ckpt.write(good, good.handlers, t_end)
+    except Exception as exc:  # noqa: BLE001 -- the original error must still be told
+        raise SimulationError(f"{err}; writing a checkpoint of the state before the step "
+                              f"failed too: {exc}") from None
+    err.args = (f"{err}; the last good state (step {good.step_count}, t = {good.time:.6g}) "
+                f"is in {path}: fix the cause, then continue with `psph resume {out_dir}`",)
+    raise err from None
+
+
 def _bar_text(row) -> str:
+    """The progress line's tail: particles, open-boundary rates (per unit time), energy error."""
     if row is None:
         return ""
-    return f"dE/E {row['energy_error']:.1e} | EEPR {row['energy_error_rate']:.1e}"
+    text = f"N {row['n']} | dE/E {row['energy_error']:.1e} | EEPR {row['energy_error_rate']:.1e}"
+    if row.get("injected_count", 0) and row["time"] > 0:
+        t = row["time"]
+        text += (f" | in {row['injected_count'] / t:.0f} acc {row['accreted_count'] / t:.0f}"
+                 f" ej {row['ejected_count'] / t:.0f} /t | bound {row['bound']}")
+    return text

@@ -23,6 +23,7 @@ newer one is complete, so the newest *valid* one always exists.
 """
 from __future__ import annotations
 
+import copy
 import glob
 import hashlib
 import os
@@ -73,6 +74,53 @@ class Checkpoint:
 
 def checkpoint_name(step: int) -> str:
     return f"checkpoint_{int(step):010d}.h5"
+
+
+class _HandlerState:
+    def __init__(self, d: dict):
+        self._d = d
+
+    def state(self) -> dict:
+        return self._d
+
+
+class StateCopy:
+    """A copy of everything a checkpoint holds, taken between two steps.
+
+    :func:`write_checkpoint` and :meth:`CheckpointWriter.write` take it in
+    place of the simulation: the step loop keeps one from the start of each
+    step, so that a step that fails can still be checkpointed from the state
+    it started in (docs/stability.md).  Costs one copy of the owned rows of
+    every particle field per step (about 30 ns per particle).
+
+    Parameters
+    ----------
+    sim : psph.simulation.Simulation
+    handlers : dict, optional
+        name -> object with ``state()``; their states are copied too.
+    """
+
+    def __init__(self, sim, handlers: dict | None = None):
+        s = sim.store
+        self.arrays = {k: s.active(k).copy() for k in s.field_names}
+        self.scene = sim.scene
+        self.domain = sim.domain
+        self.dim = sim.dim
+        self.time, self.step_count, self.dt = sim.time, sim.step_count, sim.dt
+        self.wall_impulse = np.array(sim.wall_impulse, dtype=float)
+        self.box_lo = np.array(sim.box_lo, dtype=float)
+        self.box_hi = np.array(sim.box_hi, dtype=float)
+        self.counters = copy.deepcopy(getattr(sim, "counters", {}))
+        self.handlers = {k: _HandlerState({a: np.array(v) if isinstance(v, np.ndarray) else v
+                                           for a, v in h.state().items()})
+                         for k, h in (handlers or {}).items()}
+
+    @property
+    def store(self):
+        """The copied particles as a store (built when a checkpoint is written)."""
+        from psph.particles import ParticleStore
+
+        return ParticleStore.from_arrays(self.arrays, tuple(self.arrays))
 
 
 # -- writing ---------------------------------------------------------------

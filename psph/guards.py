@@ -1,0 +1,141 @@
+"""Guards of the step loop: stop on a non-finite state, keep the last good state.
+
+The step loop (:func:`psph.run._advance`) asks, after every step, whether any
+owned particle's state holds a NaN or an inf (:func:`non_finite_state`); the
+time-step minimum would silently drop a NaN (``min(dt, nan)`` is ``dt``), so
+without this check a run steps on with a poisoned particle.  Before every step
+it keeps a copy of the state (:class:`psph.io.checkpoint.StateCopy`), so that a
+failure inside the step ends with a checkpoint of the state the step started
+from.  docs/stability.md explains the design and its cost.
+
+``PSPH_TEST_FAIL`` (tests only) injects a failure: :class:`InjectedFailure`.
+"""
+from __future__ import annotations
+
+import errno
+import math
+import os
+import time
+
+import numpy as np
+
+#: the fields checked after every step (accelerations and du/dt are those that
+#: the next step's kick will use)
+CHECKED_FIELDS = ("position", "velocity", "internal_energy", "acceleration", "du_dt",
+                  "density")
+
+
+def non_finite_state(sim, rank: int = 0) -> str:
+    """The diagnostic of the first non-finite value in ``sim``'s owned particles, or "".
+
+    Names the field, the particle id, its position, how many particles are
+    affected, the step and the time.  A sum over each field screens it (a NaN
+    or an inf makes the sum non-finite); only a field that fails the screen is
+    searched, so a healthy step costs one pass over the checked fields.
+    """
+    s = sim.store
+    for name in CHECKED_FIELDS:
+        if not s.has(name) or s.n == 0:
+            continue
+        a = s.active(name)
+        with np.errstate(over="ignore", invalid="ignore"):
+            screen = float(np.add.reduce(a, axis=None))
+        if math.isfinite(screen):
+            continue
+        bad = ~np.isfinite(a)
+        if bad.ndim > 1:
+            bad = bad.any(axis=1)
+        rows = np.flatnonzero(bad)
+        if rows.size == 0:  # the sum overflowed; every value is finite
+            continue
+        i = int(rows[0])
+        value = a[i] if a.ndim == 1 else a[i, : sim.dim]
+        where = f" on rank {rank}" if rank else ""
+        return (f"non-finite {name} {_fmt(value)} for particle id {int(s['ids'][i])} at "
+                f"{_fmt(s['position'][i, : sim.dim])}{where} after step {sim.step_count} "
+                f"(t = {sim.time:.6g}); {rows.size} particle(s) affected")
+    return ""
+
+
+def _fmt(v) -> str:
+    v = np.atleast_1d(v)
+    text = ", ".join(f"{x:.6g}" for x in v)
+    return text if v.size == 1 else f"[{text}]"
+
+
+def failure_wait_seconds(last_step_seconds: float) -> float:
+    """How long a rank that failed inside a step waits for the others (docs/stability.md).
+
+    Ranks that fail in the same step arrive within a step's time of each
+    other: they left the step between the same two collective calls.
+    """
+    return 5.0 + 2.0 * max(last_step_seconds, 0.0)
+
+
+def every_rank_arrives(comm, wait_s: float) -> bool:
+    """True when every rank of ``comm`` calls this within ``wait_s`` seconds of each other.
+
+    A non-blocking barrier on a communicator used for nothing else: ranks
+    still inside a collective call of the step never arrive, and the caller
+    then knows it cannot write a collective checkpoint.
+    """
+    req = comm.Ibarrier()
+    deadline = time.monotonic() + wait_s
+    while not req.Test():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+class InjectedFailure:
+    """``PSPH_TEST_FAIL="RANK:STEP:WHERE"``: fail on rank RANK (or ``all``) at step STEP.
+
+    For the tests (tests/extremes/).  WHERE is ``density`` (a
+    :class:`SimulationError` in the density pass of step STEP, where a particle
+    without neighbours is reported), ``snapshot`` (an ENOSPC ``OSError`` in the
+    first snapshot write at or after step STEP) or ``nan:FIELD`` (FIELD of the
+    rank's first particle becomes NaN after step STEP).
+    """
+
+    def __init__(self, spec: str | None, rank: int):
+        self.active = False
+        if not spec:
+            return
+        r, step, self.where = spec.split(":", 2)
+        self.step = int(step)
+        self.active = r == "all" or int(r) == rank
+        self.rank = rank
+
+    @classmethod
+    def from_env(cls, rank: int) -> "InjectedFailure":
+        return cls(os.environ.get("PSPH_TEST_FAIL"), rank)
+
+    def install(self, sim) -> None:
+        """Arm the density-pass failure: it fires between the density sum and ghost update 2."""
+        if not (self.active and self.where == "density"):
+            return
+        from psph.simulation import SimulationError
+
+        update = sim.domain.ghost_update
+
+        def failing_update(fields):
+            if sim.step_count + 1 >= self.step:  # the step in progress
+                raise SimulationError(f"PSPH_TEST_FAIL: injected failure in the density pass "
+                                      f"of step {sim.step_count + 1} on rank {self.rank}")
+            return update(fields)
+
+        sim.domain.ghost_update = failing_update
+
+    def before_snapshot(self, sim, path: str) -> None:
+        if self.active and self.where == "snapshot" and sim.step_count >= self.step:
+            raise OSError(errno.ENOSPC, "No space left on device (PSPH_TEST_FAIL)", path)
+
+    def after_step(self, sim) -> None:
+        if self.active and self.where.startswith("nan:") and sim.step_count == self.step \
+                and sim.store.n:
+            a = sim.store.active(self.where[4:])
+            if a.ndim == 1:
+                a[0] = np.nan
+            else:
+                a[0, 0] = np.nan
