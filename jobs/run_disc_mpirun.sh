@@ -11,7 +11,9 @@
 # which Open MPI forwards to every rank: psph writes a checkpoint and exits with
 # status 0 (timeout --preserve-status passes that on), and the next segment resumes.
 # A segment that fails (nonzero
-# status) stops the loop: nothing is resubmitted after a crash.
+# status) stops the loop: nothing is resubmitted after a crash.  A restart (output but
+# no complete checkpoint) first moves the earlier outputs into RUN_DIR/previous-<date>/:
+# nothing is deleted (jobs/resume_decision.sh).
 #
 # Variables (all optional): SCENE, RUN_DIR (default runs/<scene file name>), NP (2),
 # SEGMENT (seconds, default 43200), GRACE (seconds between SIGUSR1 and SIGKILL, 600),

@@ -9,7 +9,9 @@
 # run from its newest valid checkpoint; 10 minutes before the wall time SLURM sends
 # SIGUSR1 to this script (--signal=B:USR1@600), which passes it on to the psph ranks:
 # they write a checkpoint and exit 0, and the script submits the next job.  It stops
-# when the run is finished, and after a failure (no resubmission loop on a crash).
+# when the run is finished, and after a failure (no resubmission loop on a crash).  A
+# restart (output but no complete checkpoint) first moves the earlier outputs into
+# RUN_DIR/previous-<date>/: nothing is deleted (jobs/resume_decision.sh).
 #
 #   sbatch jobs/run_disc_slurm.sh                           # jobs/disc_quick.toml
 #   sbatch --export=ALL,SCENE=jobs/disc.toml jobs/run_disc_slurm.sh

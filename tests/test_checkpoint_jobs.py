@@ -1,12 +1,14 @@
 """The batch scripts' resume decision, and a whole segmented mpirun job.
 
 Given a run directory in each state, the decision is run / restart / resume /
-done.  Given jobs/run_disc_mpirun.sh on a tiny scene with segments of a few
+done; a restart moves the earlier outputs into a dated previous-* directory
+and deletes nothing.  Given jobs/run_disc_mpirun.sh on a tiny scene with segments of a few
 the first segment stopped by SIGUSR1 at step 150 (a test hook: wall-time
 limits are unreliable on a loaded machine), it resumes from its checkpoint,
 finishes, and ends bit for bit where a straight run ends.
 """
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -60,6 +62,73 @@ def test_resume_decision(tmp_path):
     assert decision(d) == "resume"
     (d / "finished").write_text("step 10")
     assert decision(d) == "done"
+
+
+def bash(script):
+    lib = os.path.join(ROOT, "jobs", "resume_decision.sh")
+    return subprocess.run(["bash", "-c", f'set -euo pipefail; source "{lib}"; {script}'],
+                          capture_output=True, text=True, timeout=30)
+
+
+def test_restart_moves_the_earlier_outputs_aside(tmp_path):
+    # given a run directory with output but no complete checkpoint, and an older set-aside
+    d = tmp_path / "run"
+    (d / "checkpoints").mkdir(parents=True)
+    files = {"snapshot_0000.h5": b"snap 0", "snapshot_0001.h5": b"snap 1",
+             "statistics.csv": b"step,time\n0,0.0\n", "scene.toml": b"[scene]\n",
+             "checkpoints/checkpoint_0000000010.h5": b"incomplete"}
+    for name, data in files.items():
+        (d / name).write_bytes(data)
+    (d / "previous-older").mkdir()
+    (d / "previous-older" / "snapshot_0000.h5").write_bytes(b"older")
+    assert decision(d) == "restart"
+    # when the restart command is built
+    r = bash(f'psph_command restart scene.toml "{d}"; printf "%s\\n" "${{PSPH_CMD[@]}}"')
+    # then it says where the outputs went, and psph runs without --overwrite
+    assert r.returncode == 0, r.stderr
+    said, *cmd = r.stdout.splitlines()
+    m = re.fullmatch(rf"\[psph job\] restart: the earlier outputs of {re.escape(str(d))} are "
+                     rf"kept in {re.escape(str(d))}/(previous-\d{{8}}-\d{{6}}) \(nothing deleted\)",
+                     said)
+    assert m, said
+    assert cmd == ["run", "scene.toml", "--out", str(d), "--quiet"]
+    # and every file is there, byte for byte, under previous-*; the older set-aside is untouched
+    aside = d / m.group(1)
+    assert sorted(os.listdir(d)) == sorted(["previous-older", m.group(1)])
+    for name, data in files.items():
+        assert (aside / name).read_bytes() == data, name
+    assert (d / "previous-older" / "snapshot_0000.h5").read_bytes() == b"older"
+    assert decision(d) == "run"
+    # a second restart within the same second gets a directory of its own
+    (d / "snapshot_0000.h5").write_bytes(b"second")
+    r = bash(f'psph_command restart scene.toml "{d}"; psph_command restart scene.toml "{d}"')
+    assert r.returncode == 0, r.stderr
+    kept = [p for p in os.listdir(d) if p.startswith("previous-")]
+    assert len(kept) == 4, kept
+    assert sorted((d / p / "snapshot_0000.h5").read_bytes() for p in kept
+                  if (d / p / "snapshot_0000.h5").exists()) == [b"older", b"second", b"snap 0"]
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="no mpirun")
+def test_mpirun_job_restart_keeps_the_earlier_run(tmp_path):
+    # given a run directory where an earlier run left snapshots and no checkpoint
+    scene = tmp_path / "lattice.toml"
+    scene.write_text(LATTICE)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "snapshot_0000.h5").write_bytes(b"earlier run")
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               SCENE=str(scene), RUN_DIR=str(run), NP="2", SEGMENT="120", GRACE="10",
+               MAX_SEGMENTS="3", MPIRUN=MPIRUN, MPIRUN_ARGS="--oversubscribe",
+               PSPH=f"{sys.executable} -m psph.cli", PSPH_ARGS="--steps 20")
+    r = subprocess.run(["bash", os.path.join(ROOT, "jobs", "run_disc_mpirun.sh")],
+                       capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
+    # then the job restarts, finishes, and the earlier snapshot is kept, not deleted
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "segment 1: restart" in r.stdout and "segment 2: done" in r.stdout, r.stdout
+    kept = [p for p in os.listdir(run) if p.startswith("previous-")]
+    assert len(kept) == 1 and (run / kept[0] / "snapshot_0000.h5").read_bytes() == b"earlier run"
+    assert (run / "finished").read_text().startswith("step 20 ")
 
 
 @pytest.mark.skipif(MPIRUN is None, reason="no mpirun")
