@@ -56,11 +56,11 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
     """G_i = (1/rho_i) sum_j m_j (v_j - v_i) (x) grad_i W_ij for the sorted rows ``targets``.
 
     ``rho_t`` is the density of each target (target order).  Returns G (n, 9)
-    and the stiffness s_i = -(1/(d rho_i)) sum_j m_j r_ij^2 (dW/dr / r): the
-    trace of sum_j (m_j/rho_i) (x_j - x_i) (x) grad_i W_ij over d, which is 1
-    for a well-sampled kernel and grows as 2 q^2 / d when the neighbours sit
-    in the kernel's tail (a thinned free stream).  The viscous operator is
-    stiffer by that factor, so the time-step limit divides by it.
+    and the stiffness s_i = max(1, (h^2 / (2 rho_i)) sum_j m_j |dW/dr / r|): the
+    viscous operator's rate for particle i is about nu_i sum_j (m_j / rho_i)
+    |dW/dr / r|, which is 2 nu / h^2 (s = 1) for a well-sampled Gaussian; for
+    GASPHER's 1/r^2 singular gradient it is set by the nearest neighbours
+    (about 2 nu / r_min^2), so the explicit time-step limit divides by s.
     A particle with no neighbour (rho = 0) gets G = 0 and s = 1.
     """
     n = targets.size
@@ -99,7 +99,7 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
             d0 = pos[i, 0] - pos[j, 0]
             d1 = pos[i, 1] - pos[j, 1]
             d2 = pos[i, 2] - pos[j, 2]
-            tr -= f * r2
+            tr -= f
             for a in range(3):
                 dv = vel[j, a] - vel[i, a]
                 g[3 * a] += dv * f * d0
@@ -108,7 +108,7 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
         if rho_t[t] > 0.0:
             for c in range(9):
                 out[t, c] = g[c] / rho_t[t]
-            stiff[t] = max(tr / (dim * rho_t[t]), 1.0)
+            stiff[t] = max(0.5 * hi * hi * tr / rho_t[t], 1.0)
     return out, stiff
 
 

@@ -1,0 +1,70 @@
+"""The quick discs (injection, accretion, ejection, merging) bitwise on 1, 2 and 3 ranks.
+
+Particles are created and removed as functions of global state (DESIGN section 4):
+ids from the injectors' formula, removal by position, merges by mutual nearest
+pairs.  A run stopped half way and resumed on another rank count continues
+bit for bit.
+"""
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from psph.io.snapshot import read_snapshot
+from psph.io.statistics import read_statistics
+
+MPIRUN = shutil.which("mpirun")
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+STATE = ("position", "velocity", "density", "internal_energy", "mass")
+pytestmark = pytest.mark.skipif(MPIRUN is None, reason="no mpirun")
+
+
+def psph(nranks, args, timeout=600):
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    cmd = [sys.executable, "-m", "psph.cli", *args, "--quiet"]
+    if nranks > 1:
+        cmd = [MPIRUN, "-n", str(nranks), "--oversubscribe"] + cmd
+    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
+def last_snapshot(out):
+    snaps = sorted(f for f in os.listdir(out) if f.startswith("snapshot_"))
+    snap = read_snapshot(os.path.join(out, snaps[-1]))
+    order = np.argsort(snap["ids"])
+    return snap, {k: snap[k][order] for k in STATE + ("ids",)}
+
+
+def assert_same(a, b):
+    (sa, fa), (sb, fb) = a, b
+    assert sa.step == sb.step and sa.time == sb.time
+    assert np.array_equal(fa["ids"], fb["ids"])
+    for k in STATE:
+        assert np.array_equal(fa[k], fb[k]), k
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene, steps", [("disc_inviscid", 200), ("disc_viscous", 60)])
+def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps):
+    base = ["run", f"jobs/{scene}.toml", "--preset", "quick", "--steps", str(steps),
+            "--overwrite"]
+    ref_dir = tmp_path / "p1"
+    psph(1, base + ["--out", str(ref_dir)])
+    ref = last_snapshot(ref_dir)
+    stats = read_statistics(ref_dir / "statistics.csv")
+    # the run creates particles and has a disc forming
+    assert ref[0].step == steps and stats["injected_count"][-1] > 16
+    for p in (2, 3):
+        psph(p, base + ["--out", str(tmp_path / f"p{p}")])
+        assert_same(ref, last_snapshot(tmp_path / f"p{p}"))
+    # stopped half way on 3 ranks, resumed on 2: the straight run's bits
+    half = tmp_path / "half"
+    psph(3, ["run", f"jobs/{scene}.toml", "--preset", "quick", "--steps", str(steps // 2),
+             "--overwrite", "--out", str(half)])
+    psph(2, ["resume", str(half), "--steps", str(steps)])
+    assert_same(ref, last_snapshot(half))
