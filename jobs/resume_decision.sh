@@ -44,8 +44,9 @@ psph_set_aside() {
 # for restart it first moves the earlier outputs aside (psph_set_aside)
 psph_command() {
   case $1 in
-    run) PSPH_CMD=(run "$2" --out "$3" --quiet) ;;
-    restart) psph_set_aside "$3" || return 1; PSPH_CMD=(run "$2" --out "$3" --quiet) ;;
+    run) PSPH_CMD=(run "$2" --out "$3" --quiet ${PRESET:+--preset "$PRESET"}) ;;
+    restart) psph_set_aside "$3" || return 1
+      PSPH_CMD=(run "$2" --out "$3" --quiet ${PRESET:+--preset "$PRESET"}) ;;
     resume) PSPH_CMD=(resume "$3" --quiet) ;;
     *) echo "psph_command: unknown action '$1'" >&2; return 1 ;;
   esac

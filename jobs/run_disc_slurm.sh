@@ -13,18 +13,19 @@
 # restart (output but no complete checkpoint) first moves the earlier outputs into
 # RUN_DIR/previous-<date>/: nothing is deleted (jobs/resume_decision.sh).
 #
-#   sbatch jobs/run_disc_slurm.sh                           # jobs/disc_quick.toml
+#   sbatch jobs/run_disc_slurm.sh                           # jobs/disc_viscous.toml
 #   sbatch --export=ALL,SCENE=jobs/disc.toml jobs/run_disc_slurm.sh
 #
-# Variables: SCENE (default jobs/disc_quick.toml, the accretion-disc scene),
+# Variables: SCENE (default jobs/disc_viscous.toml, the paper's viscous disc), PRESET,
 # RUN_DIR (runs/<scene file name>), LAUNCH (default "srun"; "mpirun" works too),
 # PSPH (default "psph"), PSPH_ARGS, MODULES (module names to load, e.g. "openmpi hdf5"),
 # JOB_SCRIPT (what to resubmit; default jobs/run_disc_slurm.sh, since under SLURM $0 is
 # a spooled copy).
 set -euo pipefail
 cd "${SLURM_SUBMIT_DIR:-.}"
-SCENE=${SCENE:-jobs/disc_quick.toml}
-RUN_DIR=${RUN_DIR:-runs/$(basename "$SCENE" .toml)}
+SCENE=${SCENE:-jobs/disc_viscous.toml}
+PRESET=${PRESET:-}
+RUN_DIR=${RUN_DIR:-runs/$(basename "$SCENE" .toml)${PRESET:+_$PRESET}}
 LAUNCH=${LAUNCH:-srun}
 PSPH=${PSPH:-psph}
 JOB_SCRIPT=${JOB_SCRIPT:-jobs/run_disc_slurm.sh}
