@@ -11,12 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from psph.setups import lattice, shock_tube, shock_tube_3d
+from psph.setups import empty, lattice, ring, shock_tube, shock_tube_3d
 
 SETUPS = {
     "shock_tube": shock_tube,
     "lattice": lattice,
     "shock_tube_3d": shock_tube_3d,
+    "ring": ring,
+    "empty": empty,
 }
 
 
