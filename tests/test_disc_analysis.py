@@ -232,7 +232,7 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def test_plot_disc_run_writes_five_pngs(disc_run, capsys):
-    pytest.importorskip("swiftsimio")
+    import swiftsimio  # noqa: F401  (installed by jobs/setup.sh: a missing one fails here)
     run_dir, _ = disc_run
     assert main(["plot", run_dir]) == 0
     paths = capsys.readouterr().out.split()
