@@ -7,6 +7,8 @@
   T(r) slopes, rates and EEPR of a close-binary disc run (``psph report``)
 - :mod:`psph.analysis.disc_plots`: its PNGs, Figs. 2-5 and a swiftsimio
   surface-density map (``psph plot``)
+- :mod:`psph.analysis.ring`: the viscous spreading ring (B4, eq. B1), its
+  Sigma(r) measurement and L1 error
 """
 from psph.analysis.riemann import RiemannSolution
 
