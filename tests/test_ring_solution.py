@@ -12,6 +12,7 @@ from psph.analysis.ring import (
     ring_fit_tau,
     ring_l1_error,
     ring_peak,
+    ring_radial_velocity,
     ring_sigma,
     ring_sigma_binned,
     ring_window,
@@ -76,6 +77,22 @@ def test_small_tau_is_a_narrow_gaussian_ring_at_r0():
     w = 2 * math.pi * r * ring_sigma(r, tau, r0, mass)
     mean = np.sum(w * r) / np.sum(w)
     assert abs(math.sqrt(np.sum(w * (r - mean) ** 2) / np.sum(w)) / s - 1) < 0.01
+
+
+def test_radial_velocity_carries_the_mass_the_profile_gains_and_loses():
+    # continuity: dSigma/dt = -(1/r) d(r Sigma v_r)/dr, with dtau/dt = 12 nu / r0^2
+    nu, tau, r0 = 0.0045, 0.05, 1.2
+    r = r0 * np.linspace(0.4, 1.6, 13)
+    d, dt = 1e-5 * r0, 1e-6
+    flux = lambda q: q * ring_sigma(q, tau, r0) * ring_radial_velocity(q, tau, nu, r0)  # noqa: E731
+    outflow = (flux(r + d) - flux(r - d)) / (2 * d) / r
+    dtau = 12 * nu * dt / r0**2
+    gain = (ring_sigma(r, tau + dtau, r0) - ring_sigma(r, tau - dtau, r0)) / (2 * dt)
+    assert np.max(np.abs(gain + outflow)) < 1e-6 * np.max(np.abs(gain))
+    # and the closed form is the defining v_r = -3 / (Sigma r^1/2) d(nu Sigma r^1/2)/dr
+    g = lambda q: nu * ring_sigma(q, tau, r0) * np.sqrt(q)  # noqa: E731
+    direct = -3 / (ring_sigma(r, tau, r0) * np.sqrt(r)) * (g(r + d) - g(r - d)) / (2 * d)
+    np.testing.assert_allclose(ring_radial_velocity(r, tau, nu, r0), direct, rtol=1e-7)
 
 
 def test_window_edges_sit_at_the_stated_fraction_of_the_peak():

@@ -47,6 +47,7 @@ from scipy.special import gamma, gammainc, ive
 __all__ = [
     "ring_sigma",
     "ring_disc_mass",
+    "ring_radial_velocity",
     "ring_sigma_binned",
     "ring_peak",
     "ring_window",
@@ -103,6 +104,33 @@ def ring_sigma(r, tau, r0=1.0, mass=1.0):
     # x -> 0: x^-1/4 I_1/4(2x/tau) -> tau^-1/4 / Gamma(5/4) (0 * inf in the line above)
     core = np.where(x > 0, core, tau ** -0.25 / gamma(1.25) * math.exp(-1.0 / tau))
     out = amp * core
+    return out[()] if out.ndim == 0 else out
+
+
+def ring_radial_velocity(r, tau, nu, r0=1.0):
+    """The radial velocity of the spreading ring (the gas's drift, not a particle's orbit).
+
+    v_r = -3 / (Sigma r^1/2) d(nu Sigma r^1/2)/dr = (6 nu / (r0 tau)) (x - I_-3/4(2x/tau) / I_1/4(2x/tau)),
+
+    using I_1/4'(z) = I_-3/4(z) - I_1/4(z) / (4z); the ratio is taken of the
+    scaled ive.  Near the peak v_r ~ (6 nu / (r0 tau)) (x - 1 + tau / (8x)):
+    the inner side falls in, the outer side moves out, and v_r / v_K grows
+    as 1/tau (about 0.7 at the tau = 0.018 ring's outer sampling edge, r = 1.4,
+    for nu = 0.0045), where the thin-disc diffusion behind eq. B1 no longer holds.
+
+    Parameters
+    ----------
+    r : float or array_like
+        Radii (> 0; v_r diverges at r = 0).
+    tau, nu, r0 : float
+        As in :func:`ring_sigma` and :func:`tau_of_time`.
+    """
+    _check_tau(tau)
+    x = np.asarray(r, dtype=float) / r0
+    if np.any(x <= 0) or not np.all(np.isfinite(x)):
+        raise ValueError("ring_radial_velocity: radii must be finite and > 0")
+    z = 2.0 * x / tau
+    out = 6.0 * nu / (r0 * tau) * (x - ive(-0.75, z) / ive(0.25, z))
     return out[()] if out.ndim == 0 else out
 
 

@@ -7,8 +7,10 @@ The particles sample the exact surface density Sigma(r, tau0) of eq. B1
 ``numpy.random.default_rng(seed)`` (every rank draws the same set).  All
 particles have the mass ring_mass / n and move on circular Keplerian orbits
 about the central mass at the origin, v = sqrt(M / r) counter-clockwise
-(G = 1).  The box is the square [-R, R]^2, R = box_margin * r_out, with free
-edges (no periodic axis).
+(G = 1), as in the paper; they carry none of the exact solution's radial
+velocity (psph.analysis.ring.ring_radial_velocity), which the viscous
+torques must build up over about an epicyclic time 1/Omega.  The box is the
+square [-R, R]^2, R = box_margin * r_out, with free edges (no periodic axis).
 
 The gas is isothermal: psph's isothermal EOS takes its sound speed from
 ``[eos] sound_speed``; the internal energy is set to sound_speed^2 only so
