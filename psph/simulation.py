@@ -261,7 +261,7 @@ class Simulation:
         acc[perm] = acc_t
         du_dt[perm] += dudt_t
         for t in self._pass["force"][1:]:
-            t.force(s, ctx, second, acc)
+            t.force(s, ctx, second, acc, du_dt)
         for t in self._pass["external"]:
             t.external(self, s["position"], acc)
         s["acceleration"] = acc

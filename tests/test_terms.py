@@ -26,7 +26,9 @@ def test_the_viscous_disc_has_its_terms_and_runs_each_pass():
         sim.step()
     names = [t.name for t in sim.terms]
     assert names == ["hydro", "viscosity", "gravity", "merging", "sinks", "injection"]
-    assert DISC_FIELDS <= set(sim.store.field_names)
+    # the direct (default) viscosity form needs nu alone; the Flebbe form the tensors too
+    fields = set(sim.store.field_names)
+    assert "kinematic_viscosity" in fields and not {"velocity_gradient", "viscous_stress"} & fields
     assert sim.term("viscosity").calls["gradient"] == 4
     assert sim.term("viscosity").calls["force"] == 4
     assert sim.term("gravity").calls["external"] == 4
@@ -42,3 +44,9 @@ def test_the_inviscid_disc_has_no_viscosity_term():
     assert sim.term("viscosity") is None
     assert not DISC_FIELDS & set(sim.store.field_names)
     assert np.all(np.isfinite(sim.store["acceleration"]))
+
+
+def test_the_flebbe_form_allocates_the_shear_tensors():
+    sim = Simulation(load_scene("jobs/disc_viscous.toml", "quick",
+                                ["physics.viscosity_form='flebbe'"]))
+    assert DISC_FIELDS <= set(sim.store.field_names)

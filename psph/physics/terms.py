@@ -65,7 +65,8 @@ def build_terms(scene) -> list:
     if ph.viscosity == "constant" or (ph.viscosity == "shakura_sunyaev" and ph.alpha_ss > 0):
         m1 = _primary_mass(scene)
         terms.append(PhysicalViscosity(ph.viscosity, ph.nu, ph.alpha_ss, m1,
-                                       scene.time.viscous, ph.viscosity_min_neighbours))
+                                       scene.time.viscous, ph.viscosity_min_neighbours,
+                                       ph.viscosity_form))
     g = scene.gravity
     if g.kind == "binary":
         terms.append(BinaryGravity(_primary_mass(scene)))

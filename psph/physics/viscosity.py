@@ -189,6 +189,86 @@ def viscous_forces(targets, pos, mass, h, stress, cell_coord, cell_start, dims, 
     return acc
 
 
+@njit(cache=True, error_model="numpy")
+def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_start, dims,
+                          offsets, code, dim, norm, support, c_shear, c_radial):
+    """Navier-Stokes shear force from direct second derivatives (Espanol & Revenga 2003).
+
+    With F_ij = -(dW/dr)/r >= 0, K_ij = m_j (eta_i + eta_j) F_ij / (2 rho_i rho_j),
+    eta = rho nu, v_ji = v_j - v_i, x_ij = x_i - x_j:
+
+        dv_i/dt = sum_j K_ij (c_s v_ji + c_r (x_ij.v_ji) x_ij / r^2)
+        du_i/dt = (1/2) sum_j K_ij (c_s |v_ji|^2 + c_r (x_ij.v_ji)^2 / r^2)
+
+    with c_s = 5/3 and c_r = (d + 2)/3: the moments of the kernel make the sum
+    eta (lap v + (1/3) grad div v) / rho, the divergence of the traceless shear
+    stress.  Each pair's force is a friction against its relative velocity and
+    its heating is >= 0, so a singular kernel gradient (GASPHER's 1/r^(d+1) at
+    r -> 0) makes the pair stiff, never unstable.  Returns (acc, du/dt, rate)
+    with rate_i = sum_j m_j F_ij / rho_i: the relative velocity of a pair decays
+    at about 2 (c_s + c_r) nu m_j F_ij / rho, at most ~6.7 nu rate_i, so the
+    explicit time step must stay below about 1 / (nu rate_i) (the limit is
+    C_visc / (nu rate); about C_visc h^2 / (2 nu) for a well-sampled Gaussian).
+    """
+    n = targets.size
+    acc = np.zeros((n, 3))
+    dudt = np.zeros(n)
+    rate = np.zeros(n)
+    singular = code == GASPHER and dim > 1
+    runs = offset_runs(offsets)
+    npart = pos.shape[0]
+    cand_row = np.empty(npart, dtype=np.int64)
+    cand_pos = np.empty((3, npart))
+    rows = np.empty(npart, dtype=np.int64)
+    dist2 = np.empty(npart)
+    last = (-1, -1, -1)
+    nc = 0
+    for t in range(n):
+        i = targets[t]
+        if not rho[i] > 0.0:
+            continue
+        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
+        if cell != last:
+            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
+                                 cand_row, cand_pos)
+            last = cell
+        hi = h[i]
+        cut2 = (support * hi) * (support * hi)
+        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
+                          rows, dist2)
+        eta_i = rho[i] * nu[i]
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        du = 0.0
+        sf = 0.0
+        for k in range(m):
+            j = rows[k]
+            r2 = dist2[k]
+            if j == i or (r2 == 0.0 and singular) or r2 == 0.0:
+                continue
+            fm = -mass[j] * kernel_f(code, dim, r2, hi, norm, support)
+            sf += fm
+            kk = fm * (eta_i + rho[j] * nu[j]) / (2.0 * rho[i] * rho[j])
+            d0 = pos[i, 0] - pos[j, 0]
+            d1 = pos[i, 1] - pos[j, 1]
+            d2 = pos[i, 2] - pos[j, 2]
+            w0 = vel[j, 0] - vel[i, 0]
+            w1 = vel[j, 1] - vel[i, 1]
+            w2 = vel[j, 2] - vel[i, 2]
+            dw = (d0 * w0 + d1 * w1 + d2 * w2) / r2
+            ax += kk * (c_shear * w0 + c_radial * dw * d0)
+            ay += kk * (c_shear * w1 + c_radial * dw * d1)
+            az += kk * (c_shear * w2 + c_radial * dw * d2)
+            du += 0.5 * kk * (c_shear * (w0 * w0 + w1 * w1 + w2 * w2) + c_radial * dw * dw * r2)
+        acc[t, 0] = ax
+        acc[t, 1] = ay
+        acc[t, 2] = az
+        dudt[t] = du
+        rate[t] = sf / rho[i]
+    return acc, dudt, rate
+
+
 def shakura_sunyaev_nu(alpha, sound_speed, pos, m1):
     """nu = alpha c_s H, H = r_xy c_s / sqrt(M1 / r_xy) (paper section 6.1)."""
     rxy = np.sqrt(pos[:, 0] ** 2 + pos[:, 1] ** 2)
@@ -196,16 +276,26 @@ def shakura_sunyaev_nu(alpha, sound_speed, pos, m1):
 
 
 class PhysicalViscosity(Term):
-    """``physics.viscosity = "constant" | "shakura_sunyaev"`` (with alpha_ss > 0)."""
+    """``physics.viscosity = "constant" | "shakura_sunyaev"`` (with alpha_ss > 0).
+
+    ``form = "direct"`` (default): the pairwise second-derivative force of
+    :func:`direct_viscous_forces`; ``form = "flebbe"``: the stress tensor from
+    the SPH velocity gradient (:func:`velocity_gradient`, paper eq. A5-A8).
+    """
 
     name = "viscosity"
-    fields = ("velocity_gradient", "viscous_stress", "kinematic_viscosity")
     passes = ("gradient", "force", "timestep")
-    ghost_fields = ("viscous_stress",)
 
     def __init__(self, kind: str, nu: float, alpha: float, m1: float, courant: float,
-                 min_neighbours: int = 0):
+                 min_neighbours: int = 0, form: str = "direct"):
         super().__init__()
+        self.form = form
+        if form == "flebbe":
+            self.fields = ("velocity_gradient", "viscous_stress", "kinematic_viscosity")
+            self.ghost_fields = ("viscous_stress",)
+        else:
+            self.fields = ("kinematic_viscosity",)
+            self.ghost_fields = ("kinematic_viscosity",)
         self.min_neighbours = int(min_neighbours)
         self._dt = math.inf
         self.kind = SHAKURA_SUNYAEV if kind == "shakura_sunyaev" else CONSTANT
@@ -214,46 +304,72 @@ class PhysicalViscosity(Term):
         self.m1 = float(m1)
         self.courant = float(courant)
 
-    def gradient(self, store, ctx, vel_sorted, du_dt):
-        """G, nu, sigma / rho^2 and the viscous heating of the owned particles."""
-        self.count("gradient")
-        k = ctx.kernel
-        grad, stiff = velocity_gradient(ctx.targets, ctx.pos, vel_sorted, ctx.mass, ctx.h,
-                                 store["density"][ctx.perm], ctx.cell_coord, ctx.cell_start,
-                                 ctx.dims, ctx.offsets, k.code, k.dim, k.norm, k.support)
-        store["velocity_gradient"][ctx.perm] = grad
+    def _set_nu(self, store) -> None:
         if self.kind == CONSTANT:
             store["kinematic_viscosity"] = self.nu
         else:
             store["kinematic_viscosity"] = shakura_sunyaev_nu(
                 self.alpha, store["sound_speed"], store["position"], self.m1)
         if self.min_neighbours:
-            # an SPH velocity gradient from a handful of neighbours is noise, and
-            # nu ~ c_s^2 heats on it without bound: such particles get no stress
+            # an SPH estimate from a handful of neighbours is noise, and nu ~ c_s^2
+            # heats on it without bound: such particles get no viscosity of their own
             store["kinematic_viscosity"][store["neighbours"] < self.min_neighbours] = 0.0
+
+    def _limit(self, store, ctx, stiff) -> None:
         nu = store["kinematic_viscosity"]
         self._dt = math.inf
         if store.n and (nu > 0).any():
             h2 = store["smoothing_length"][ctx.perm] ** 2
             with np.errstate(divide="ignore"):
                 self._dt = float(np.min(self.courant * h2 / (nu[ctx.perm] * stiff)))
+
+    def gradient(self, store, ctx, vel_sorted, du_dt):
+        """nu of the owned particles; for the Flebbe form also G, sigma / rho^2 and the heating."""
+        self.count("gradient")
+        self._set_nu(store)
+        if self.form != "flebbe":
+            return
+        k = ctx.kernel
+        grad, stiff = velocity_gradient(ctx.targets, ctx.pos, vel_sorted, ctx.mass, ctx.h,
+                                        store["density"][ctx.perm], ctx.cell_coord,
+                                        ctx.cell_start, ctx.dims, ctx.offsets, k.code, k.dim,
+                                        k.norm, k.support)
+        store["velocity_gradient"][ctx.perm] = grad
+        self._limit(store, ctx, stiff)
         heat = np.empty(store.n)
-        stress = store["viscous_stress"]
         stress_and_heating(store["velocity_gradient"], store["kinematic_viscosity"],
-                           store["density"], stress, heat)
+                           store["density"], store["viscous_stress"], heat)
         du_dt += heat
 
-    def force(self, store, ctx, ghosts, acc):
-        """Add the viscous acceleration of the owned particles to ``acc`` (store order)."""
+    def force(self, store, ctx, ghosts, acc, du_dt):
+        """Add the viscous acceleration (and, direct form, heating) of the owned particles."""
         self.count("force")
         k = ctx.kernel
-        stress = np.concatenate((store["viscous_stress"], ghosts["viscous_stress"]))[ctx.order]
-        a = viscous_forces(ctx.targets, ctx.pos, ctx.mass, ctx.h, np.ascontiguousarray(stress),
-                           ctx.cell_coord, ctx.cell_start, ctx.dims, ctx.offsets,
-                           k.code, k.dim, k.norm, k.support)
+        if self.form == "flebbe":
+            stress = np.concatenate((store["viscous_stress"], ghosts["viscous_stress"]))
+            a = viscous_forces(ctx.targets, ctx.pos, ctx.mass, ctx.h,
+                               np.ascontiguousarray(stress[ctx.order]), ctx.cell_coord,
+                               ctx.cell_start, ctx.dims, ctx.offsets, k.code, k.dim, k.norm,
+                               k.support)
+            acc[ctx.perm] += a
+            return
+        rho = np.concatenate((store["density"], ghosts["density"]))[ctx.order]
+        nu = np.concatenate((store["kinematic_viscosity"],
+                             ghosts["kinematic_viscosity"]))[ctx.order]
+        a, heat, rate = direct_viscous_forces(
+            ctx.targets, ctx.pos, ctx.vel, ctx.mass, ctx.h, rho, nu, ctx.cell_coord,
+            ctx.cell_start, ctx.dims, ctx.offsets, k.code, k.dim, k.norm, k.support,
+            5.0 / 3.0, (k.dim + 2) / 3.0)
         acc[ctx.perm] += a
+        du_dt[ctx.perm] += heat
+        nu_t = store["kinematic_viscosity"][ctx.perm]
+        self._dt = math.inf
+        busy = nu_t * rate
+        if (busy > 0).any():
+            self._dt = float(np.min(self.courant / busy[busy > 0]))
 
     def timestep(self, store) -> float:
-        """min C_visc h^2 / (nu s) of the last gradient pass (s: the stiffness above)."""
+        """The viscous limit of the last evaluation: direct, min C_visc / (nu rate);
+        flebbe, min C_visc h^2 / (nu s)."""
         self.count("timestep")
         return self._dt
