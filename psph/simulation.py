@@ -309,6 +309,30 @@ class Simulation:
                                   "(no sound speed and no force); set [time] dt_max")
         return dt
 
+    def timestep_limits(self) -> dict:
+        """Each owned particle's own limits (criterion -> array), from the last force evaluation.
+
+        What individual time steps would use: courant C h / v_sig, force
+        C sqrt(h / |a|), energy C u / |du/dt| (when on), viscous (when on).
+        """
+        s = self.store
+        ph = self.physics
+        h = s["smoothing_length"]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = {"courant": np.where(s["signal_speed"] > 0,
+                                       ph.courant * h / s["signal_speed"], np.inf)}
+            amag = np.sqrt(np.sum(s["acceleration"] ** 2, axis=1))
+            out["force"] = np.where(amag > 0, ph.force * np.sqrt(h / amag), np.inf)
+            if ph.energy > 0:
+                rate = np.abs(s["du_dt"])
+                out["energy"] = np.where((rate > 0) & (s["internal_energy"] > 0),
+                                         ph.energy * s["internal_energy"] / rate, np.inf)
+        visc = self.term("viscosity")
+        if visc is not None and getattr(visc, "particle_dt", None) is not None \
+                and len(visc.particle_dt) == s.n:
+            out["viscous"] = visc.particle_dt.copy()
+        return out
+
     def step(self, dt_limit: float | None = None) -> float:
         """Advance one kick-drift-kick step; returns the dt taken."""
         dt = self.dt if dt_limit is None else min(self.dt, dt_limit)

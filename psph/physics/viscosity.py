@@ -317,11 +317,12 @@ class PhysicalViscosity(Term):
 
     def _limit(self, store, ctx, stiff) -> None:
         nu = store["kinematic_viscosity"]
-        self._dt = math.inf
-        if store.n and (nu > 0).any():
-            h2 = store["smoothing_length"][ctx.perm] ** 2
-            with np.errstate(divide="ignore"):
-                self._dt = float(np.min(self.courant * h2 / (nu[ctx.perm] * stiff)))
+        s = np.empty(store.n)
+        s[ctx.perm] = stiff
+        with np.errstate(divide="ignore"):
+            self.particle_dt = np.where(nu > 0, self.courant * store["smoothing_length"] ** 2
+                                        / (nu * s), math.inf)
+        self._dt = float(self.particle_dt.min()) if store.n else math.inf
 
     def gradient(self, store, ctx, vel_sorted, du_dt):
         """nu of the owned particles; for the Flebbe form also G, sigma / rho^2 and the heating."""
@@ -362,11 +363,13 @@ class PhysicalViscosity(Term):
             5.0 / 3.0, (k.dim + 2) / 3.0)
         acc[ctx.perm] += a
         du_dt[ctx.perm] += heat
-        nu_t = store["kinematic_viscosity"][ctx.perm]
-        self._dt = math.inf
-        busy = nu_t * rate
-        if (busy > 0).any():
-            self._dt = float(np.min(self.courant / busy[busy > 0]))
+        busy = np.empty(store.n)
+        busy[ctx.perm] = rate
+        busy *= store["kinematic_viscosity"]
+        with np.errstate(divide="ignore"):
+            #: each owned particle's viscous limit (inf where nu = 0), store order
+            self.particle_dt = np.where(busy > 0, self.courant / busy, math.inf)
+        self._dt = float(self.particle_dt.min()) if store.n else math.inf
 
     def timestep(self, store) -> float:
         """The viscous limit of the last evaluation: direct, min C_visc / (nu rate);
