@@ -1,21 +1,21 @@
 #!/usr/bin/env bash
-# The main job: set up what is missing, then run the Sod shock tube (paper B1)
-# with each kernel at h = 2 dx (preset "resolved", see docs/accuracy.md) and compare
-# it with the exact solution (L1 errors + PNG plots).
+# The main job: set up what is missing, then run the quick viscous accretion disc
+# (paper section 6, preset "quick": h = 0.02, 5 orbits) on 2 MPI ranks, print its
+# report and draw its plots (docs/disc.md).  The shock tubes: bash jobs/sod.sh
 #
 #   bash jobs/main.sh
 #
-# Output: runs/sod_a_<kernel>/ and runs/sod_a_gasper_volume/ (snapshots, statistics.csv, scene.toml) and
-# runs/sod_a_<kernel>/snapshot_0001_compare.png
+# Output: runs/disc_viscous_quick/ (snapshots, statistics.csv, scene.toml,
+# checkpoints/, report.json) and runs/disc_viscous_quick/plots/*.png
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$here"
 bash jobs/setup.sh
+if [ "$(id -u)" = 0 ]; then
+  export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+fi
 psph="$here/.venv/bin/psph"
-for kernel in gasper cubic gaussian; do
-  "$psph" run jobs/sod_a.toml --preset resolved --set kernel.type="$kernel" --out "runs/sod_a_$kernel" --overwrite
-  "$psph" compare "runs/sod_a_$kernel/snapshot_0001.h5"
-done
-# GASPHER with the self-consistent self term (docs/method.md, docs/accuracy.md)
-"$psph" run jobs/sod_a.toml --preset resolved --set kernel.self_term=volume --out runs/sod_a_gasper_volume --overwrite
-"$psph" compare runs/sod_a_gasper_volume/snapshot_0001.h5
+out=runs/disc_viscous_quick
+mpirun -n 2 --oversubscribe "$psph" run jobs/disc_viscous.toml --preset quick --out "$out" --overwrite
+"$psph" report "$out" --json
+"$psph" plot "$out"
