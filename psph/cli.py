@@ -258,6 +258,9 @@ def _run(args) -> int:
     if rank == 0:
         print(f"psph: running {scene.name!r} ({scene.source}), kernel {scene.kernel.type}, "
               f"{scene.dim}D, -> {out}", file=sys.stderr)
+        from psph.units import describe_units
+        if describe_units(scene):
+            print(describe_units(scene), file=sys.stderr)
     summary = run_scene(scene, out, steps=args.steps, end_time=args.end_time,
                         progress=not args.quiet, overwrite=args.overwrite, domain=domain)
     if rank == 0:

@@ -19,6 +19,7 @@ started from, when every rank can take part in writing it (docs/stability.md).
 """
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sys
@@ -59,6 +60,10 @@ class RunSummary:
     checkpoint: str = ""
     interrupted: str = ""     # the signal's name when a signal stopped the run
     start_step: int = 0
+    #: the scene's physical units and their code values (binary scenes), one or more lines
+    units: str = ""
+    #: open boundaries: "injected N, accreted N, ejected N, merged N"
+    boundaries: str = ""
 
     def text(self) -> str:
         done = self.steps - self.start_step
@@ -69,8 +74,11 @@ class RunSummary:
         return (f"{head}\n  {done} steps in {self.wall_seconds:.1f} s ({rate:.0f} steps/s), "
                 f"{self.n} particles\n"
                 f"  energy error {self.energy_error:.3e}, "
-                f"momentum error = {self.momentum_error:.3e}\n"
-                f"  output: {self.out_dir} ({len(self.snapshots)} snapshots, statistics.csv, "
+                + (f"momentum error = {self.momentum_error:.3e}\n" if math.isfinite(
+                    self.momentum_error) else "momentum not conserved (external forces)\n")
+                + (f"  {self.boundaries}\n" if self.boundaries else "")
+                + (f"{self.units}\n" if self.units else "")
+                + f"  output: {self.out_dir} ({len(self.snapshots)} snapshots, statistics.csv, "
                 f"scene.toml, checkpoints/)")
 
 
@@ -328,9 +336,16 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
                "energy_error_rate": float("nan")}
     bar.update(sim.time, sim.step_count, _bar_text(row), force=True)
     bar.close()
+    from psph.units import describe_units
+
+    c = sim.counters
+    opened = ", ".join(f"{k} {int(c[k + '_count'])}" for k in
+                       ("injected", "accreted", "ejected", "merged") if k + "_count" in c)
+    momentum = float("nan") if sim.term("gravity") is not None else row["momentum_error"]
     return RunSummary(out_dir, sim.step_count, sim.time, time.perf_counter() - wall0,
-                      list(snaps.paths), row["energy_error"], row["momentum_error"], row["n"],
-                      ckpt.paths[-1] if ckpt.paths else "", interrupted, start_step)
+                      list(snaps.paths), row["energy_error"], momentum, row["n"],
+                      ckpt.paths[-1] if ckpt.paths else "", interrupted, start_step,
+                      describe_units(sim.scene), opened)
 
 
 def _write_snapshot(snaps, sim, fail):

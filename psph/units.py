@@ -92,3 +92,26 @@ class BinaryUnits:
         return cls(float(g["m1"]), float(g["m2"]), float(g["separation"]),
                    float(d.get("injection", {}).get("density", 1e-9)),
                    float(d.get("eos", {}).get("gamma", 5.0 / 3.0)))
+
+
+def describe_units(scene) -> str:
+    """The physical inputs of a binary scene and their code values (run summaries); else ''."""
+    units = BinaryUnits.from_scene(scene)
+    if units is None:
+        return ""
+    d = scene.to_dict() if hasattr(scene, "to_dict") else scene
+    inj = d.get("injection", {})
+    h = d["kernel"]["h"]
+    lines = [
+        f"  units: M1 = {units.m1_msun:g} Msun, M2 = {units.m2_msun:g} Msun, d = "
+        f"{units.separation_cm:g} cm -> v0 = {units.velocity / KM_S:.4g} km/s, time unit "
+        f"{units.time:.4g} s (period {2 * math.pi * units.time / 3600:.4g} h), T0 = "
+        f"{units.temperature:.4g} K, rho0 = {units.density_cgs:g} g/cm^3, "
+        f"mass rate unit {units.mass_rate:.4g} g/s"]
+    if inj.get("enabled"):
+        m = (inj["spacing"] * h) ** int(d["scene"]["dimension"])
+        lines.append(
+            f"  injection: {inj['velocity']:g} km/s = {units.speed_code(inj['velocity']):.4g}, "
+            f"{inj['temperature']:g} K = u {units.u_code(inj['temperature']):.4g}, particle "
+            f"mass {m:.4g} = {m * units.mass:.4g} g")
+    return "\n".join(lines)

@@ -117,3 +117,14 @@ def test_bad_disc_input_is_refused_with_the_key_named(override, words):
         load_scene(DISC, "quick", [override])
     assert words in str(e.value)
     assert "\n" not in str(e.value)
+
+
+def test_the_run_summary_prints_physical_and_code_units(tmp_path):
+    from psph.run import run_scene
+    summary = run_scene(load_scene(DISC, "quick"), str(tmp_path / "d"), steps=3, progress=False)
+    text = summary.text()
+    # v0 = sqrt(G 2 Msun / 1e11 cm) = 515 km/s; 130 km/s = 0.2523 v0; 1e4 K = u 4.665e-4
+    assert "v0 = 515.2 km/s" in text and "130 km/s = 0.2523" in text
+    assert "10000 K = u 0.0004665" in text
+    assert "momentum not conserved (external forces)" in text
+    assert f"injected {summary.n}" in text
