@@ -275,8 +275,14 @@ def _resume(args) -> int:
     if _world_size() > 1:
         from mpi4py import MPI
         comm = MPI.COMM_WORLD
-    summary = resume_run(args.target, steps=args.steps, end_time=args.end_time,
-                         progress=not args.quiet, out_dir=args.out, comm=comm)
+    from psph.run import NothingToDo
+    try:
+        summary = resume_run(args.target, steps=args.steps, end_time=args.end_time,
+                             progress=not args.quiet, out_dir=args.out, comm=comm)
+    except NothingToDo as done:
+        if comm is None or comm.Get_rank() == 0:
+            print(f"psph: {done}")
+        return 0
     if comm is None or comm.Get_rank() == 0:
         print(summary.text())
     return 0

@@ -22,7 +22,7 @@ Conventions (paper eq. 6-8, DESIGN.md section 3):
   paper's text says); psph follows the equation.  In 1D the printed form,
   2/(sqrt(pi) h) exp(-q^2), integrates to 2 over the line: it is offered as
   ``normalisation = "printed"`` beside the unit-normalised ``"unit"`` (the
-  default, see docs/kernels.md).
+  default, see docs/method.md).
 * GASPHER's W and grad W are singular at r = 0 in 2D/3D: every loop excludes
   the self pair and skips coincident pairs (r = 0) instead of producing inf.
 """

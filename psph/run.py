@@ -43,6 +43,10 @@ from psph.simulation import Simulation, SimulationError
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGUSR1)
 
 
+class NothingToDo(Exception):
+    """``psph resume`` of a run that is already where it was asked to stop."""
+
+
 class OutputError(OSError):
     """The output directory cannot be used; the message says why and what to do."""
 
@@ -200,6 +204,13 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
         exc.on_every_rank = True  # rank 0's verdict, broadcast: the CLI prints it once
         raise exc
     head = read_checkpoint(path, verify=False, particles=False)
+    t_stop = head.end_time if end_time is None else float(end_time)
+    if head.time >= t_stop * (1 - 1e-12) or (steps is not None and head.step >= steps):
+        raise NothingToDo(
+            f"nothing to do: {path} is at step {head.step}, t = {head.time:.6g}, already at "
+            + (f"the run's end time {t_stop:.6g}" if head.time >= t_stop * (1 - 1e-12) else
+               f"--steps {steps}") + "; give a later --end-time T or a larger --steps N to go "
+            "further")
     if out_dir is None:
         d = os.path.dirname(os.path.abspath(path))
         out_dir = os.path.dirname(d) if os.path.basename(d) == "checkpoints" else d

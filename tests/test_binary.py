@@ -128,3 +128,12 @@ def test_the_run_summary_prints_physical_and_code_units(tmp_path):
     assert "10000 K = u 0.0004665" in text
     assert "momentum not conserved (external forces)" in text
     assert f"injected {summary.n}" in text
+
+
+def test_resume_of_a_finished_run_says_there_is_nothing_to_do(tmp_path, capsys):
+    from psph.cli import main
+    from psph.run import run_scene
+    run_scene(load_scene(DISC, "quick"), str(tmp_path / "d"), steps=3, progress=False)
+    assert main(["resume", str(tmp_path / "d"), "--steps", "3", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "nothing to do" in out and "nan" not in out

@@ -14,6 +14,8 @@ a fine uniform grid across the window, so L1 is a relative error (0.01 means
 """
 from __future__ import annotations
 
+import math
+
 import os
 
 import numpy as np
@@ -393,6 +395,9 @@ def format_report(snap: Snapshot, errors: dict, shock: dict | None) -> str:
     lines += [f"  {q:<16s} {errors[q]:.4e}" for q in QUANTITIES]
     if shock is None:
         lines.append("shock      none (the right wave is a rarefaction)")
+    elif not math.isfinite(shock["measured"]):
+        lines.append(f"shock      exact x = {shock['exact']:.6g}; no shock found in the "
+                     "snapshot (no density jump to locate)")
     else:
         lines.append(f"shock      exact x = {shock['exact']:.6g}, measured x = "
                      f"{shock['measured']:.6g}, difference = {shock['offset_h']:+.3f} h")
