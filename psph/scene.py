@@ -94,10 +94,14 @@ SCHEMA = {
         "viscosity": Key(str, "none", choices=("none", "constant", "shakura_sunyaev"),
                          doc="physical shear viscosity (Flebbe et al. 1994, eq. A5-A8)"),
         "nu": Key(NUMBER, 0.0, non_negative, doc="kinematic viscosity for viscosity = constant"),
-        "viscosity_form": Key(str, "direct", choices=("direct", "flebbe"),
-                              doc="direct: pairwise second derivatives (Espanol & Revenga "
-                                  "2003); flebbe: stress from the SPH velocity gradient "
-                                  "(eq. A5-A8); docs/disc.md says why direct is the default"),
+        "viscosity_form": Key(str, "flebbe", choices=("flebbe", "direct"),
+                              doc="flebbe: stress from the SPH velocity gradient (eq. A5-A8); "
+                                  "direct: pairwise second derivatives (Espanol & Revenga "
+                                  "2003), for constant eta only (docs/disc.md)"),
+        "viscosity_consistency": Key(NUMBER, 0.0, non_negative,
+                                     doc="flebbe form: no stress for particles whose "
+                                         "neighbour moment is off by more than this factor "
+                                         "from 1 (an unsampled kernel); 0: off"),
         "alpha_ss": Key(NUMBER, 1.0, in_range(0.0, 10.0),
                         doc="Shakura-Sunyaev alpha (nu = alpha c_s H); 0 switches the term off"),
         "viscosity_min_neighbours": Key(int, 0, non_negative,

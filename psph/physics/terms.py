@@ -66,7 +66,7 @@ def build_terms(scene) -> list:
         m1 = _primary_mass(scene)
         terms.append(PhysicalViscosity(ph.viscosity, ph.nu, ph.alpha_ss, m1,
                                        scene.time.viscous, ph.viscosity_min_neighbours,
-                                       ph.viscosity_form))
+                                       ph.viscosity_form, None, ph.viscosity_consistency))
     g = scene.gravity
     if g.kind == "binary":
         terms.append(BinaryGravity(_primary_mass(scene)))

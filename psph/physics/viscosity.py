@@ -61,11 +61,16 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
     |dW/dr / r|, which is 2 nu / h^2 (s = 1) for a well-sampled Gaussian; for
     GASPHER's 1/r^2 singular gradient it is set by the nearest neighbours
     (about 2 nu / r_min^2), so the explicit time-step limit divides by s.
-    A particle with no neighbour (rho = 0) gets G = 0 and s = 1.
+    The third result is the sampling moment c_i = -(1/(d rho_i)) sum_j m_j r^2
+    (dW/dr)/r = tr(sum_j V_j (x_j - x_i) (x) grad_i W_ij) / d, 1 where the
+    neighbours sample the kernel (the estimate of a linear field is then exact),
+    about 2 q^2 / d where they sit in its tail.
+    A particle with no neighbour (rho = 0) gets G = 0, s = 1, c = 0.
     """
     n = targets.size
     out = np.zeros((n, 9))
     stiff = np.ones(n)
+    moment = np.zeros(n)
     singular = code == GASPHER and dim > 1
     runs = offset_runs(offsets)
     npart = pos.shape[0]
@@ -90,6 +95,7 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
         for c in range(9):
             g[c] = 0.0
         tr = 0.0
+        mom = 0.0
         for k in range(m):
             j = rows[k]
             r2 = dist2[k]
@@ -100,6 +106,7 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
             d1 = pos[i, 1] - pos[j, 1]
             d2 = pos[i, 2] - pos[j, 2]
             tr -= f
+            mom -= f * r2
             for a in range(3):
                 dv = vel[j, a] - vel[i, a]
                 g[3 * a] += dv * f * d0
@@ -109,7 +116,8 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
             for c in range(9):
                 out[t, c] = g[c] / rho_t[t]
             stiff[t] = max(0.5 * hi * hi * tr / rho_t[t], 1.0)
-    return out, stiff
+            moment[t] = mom / (dim * rho_t[t])
+    return out, stiff, moment
 
 
 @njit(cache=True)
@@ -287,9 +295,14 @@ class PhysicalViscosity(Term):
     passes = ("gradient", "force", "timestep")
 
     def __init__(self, kind: str, nu: float, alpha: float, m1: float, courant: float,
-                 min_neighbours: int = 0, form: str = "direct"):
+                 min_neighbours: int = 0, form: str = "flebbe", kernel=None,
+                 consistency: float = 0.0):
         super().__init__()
+        self.consistency = float(consistency)
         self.form = form
+        #: the kernel of the viscous sums (None: the scene's); its support must not
+        #: exceed the scene kernel's, whose cell grid the loops walk
+        self.kernel = kernel
         if form == "flebbe":
             self.fields = ("velocity_gradient", "viscous_stress", "kinematic_viscosity")
             self.ghost_fields = ("viscous_stress",)
@@ -330,12 +343,19 @@ class PhysicalViscosity(Term):
         self._set_nu(store)
         if self.form != "flebbe":
             return
-        k = ctx.kernel
-        grad, stiff = velocity_gradient(ctx.targets, ctx.pos, vel_sorted, ctx.mass, ctx.h,
-                                        store["density"][ctx.perm], ctx.cell_coord,
-                                        ctx.cell_start, ctx.dims, ctx.offsets, k.code, k.dim,
-                                        k.norm, k.support)
+        k = self.kernel or ctx.kernel
+        grad, stiff, moment = velocity_gradient(ctx.targets, ctx.pos, vel_sorted, ctx.mass,
+                                                ctx.h, store["density"][ctx.perm],
+                                                ctx.cell_coord, ctx.cell_start, ctx.dims,
+                                                ctx.offsets, k.code, k.dim, k.norm, k.support)
         store["velocity_gradient"][ctx.perm] = grad
+        if self.consistency > 0:
+            # no stress where the neighbours do not sample the kernel: there the
+            # gradient is off by the moment's factor and nu ~ c_s^2 heats on it
+            c = np.empty(store.n)
+            c[ctx.perm] = moment
+            bad = (c > self.consistency) | (c < 1.0 / self.consistency)
+            store["kinematic_viscosity"][bad] = 0.0
         self._limit(store, ctx, stiff)
         heat = np.empty(store.n)
         stress_and_heating(store["velocity_gradient"], store["kinematic_viscosity"],
@@ -345,7 +365,7 @@ class PhysicalViscosity(Term):
     def force(self, store, ctx, ghosts, acc, du_dt):
         """Add the viscous acceleration (and, direct form, heating) of the owned particles."""
         self.count("force")
-        k = ctx.kernel
+        k = self.kernel or ctx.kernel
         if self.form == "flebbe":
             stress = np.concatenate((store["viscous_stress"], ghosts["viscous_stress"]))
             a = viscous_forces(ctx.targets, ctx.pos, ctx.mass, ctx.h,
