@@ -231,3 +231,35 @@ def select_within(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, dist2):
         dist2[m] = r2
         m += not (r2 >= cut2)
     return m
+
+
+@njit(cache=True)
+def walk_buffers(npart, offsets):
+    """Scratch space of a loop over targets with :func:`neighbours_within`.
+
+    Returns (runs, cand_row, cand_pos, rows, dist2, state); ``state`` caches
+    the cell whose candidate list is loaded and its length.
+    """
+    return (offset_runs(offsets), np.empty(npart, dtype=np.int64), np.empty((3, npart)),
+            np.empty(npart, dtype=np.int64), np.empty(npart),
+            np.array([-1, -1, -1, 0], dtype=np.int64))
+
+
+@njit(inline="always")
+def neighbours_within(i, radius, pos, cell_coord, cell_start, dims, runs, cand_row, cand_pos,
+                      rows, dist2, state):
+    """Rows within ``radius`` of sorted row i, in the loops' order: ``rows[:m]``, ``dist2[:m]``.
+
+    The candidate list is rebuilt only when i's cell differs from the last
+    target's (targets come in cell order), as the density and force loops do.
+    """
+    cx = cell_coord[i, 0]
+    cy = cell_coord[i, 1]
+    cz = cell_coord[i, 2]
+    if cx != state[0] or cy != state[1] or cz != state[2]:
+        state[3] = cell_candidates(cx, cy, cz, pos, cell_start, dims, runs, cand_row, cand_pos)
+        state[0] = cx
+        state[1] = cy
+        state[2] = cz
+    return select_within(pos[i, 0], pos[i, 1], pos[i, 2], radius * radius, state[3], cand_row,
+                         cand_pos, rows, dist2)

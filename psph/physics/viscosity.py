@@ -43,8 +43,8 @@ import math
 import numpy as np
 from numba import njit
 
-from psph.kernels import GASPHER, kernel_f
-from psph.neighbours import cell_candidates, offset_runs, select_within
+from psph.kernels import kernel_f
+from psph.neighbours import neighbours_within, walk_buffers
 from psph.physics.terms import Term
 
 CONSTANT, SHAKURA_SUNYAEV = 0, 1
@@ -71,27 +71,13 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
     out = np.zeros((n, 9))
     stiff = np.ones(n)
     moment = np.zeros(n)
-    singular = code == GASPHER and dim > 1
-    runs = offset_runs(offsets)
-    npart = pos.shape[0]
-    cand_row = np.empty(npart, dtype=np.int64)
-    cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
-    dist2 = np.empty(npart)
+    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
     g = np.zeros(9)
-    last = (-1, -1, -1)
-    nc = 0
     for t in range(n):
         i = targets[t]
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            last = cell
         hi = h[i]
-        cut2 = (support * hi) * (support * hi)
-        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
-                          rows, dist2)
+        m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs, cand_row,
+                              cand_pos, rows, dist2, state)
         for c in range(9):
             g[c] = 0.0
         tr = 0.0
@@ -99,7 +85,7 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
         for k in range(m):
             j = rows[k]
             r2 = dist2[k]
-            if j == i or (r2 == 0.0 and singular) or r2 == 0.0:
+            if j == i or r2 == 0.0:
                 continue
             f = mass[j] * kernel_f(code, dim, r2, hi, norm, support)
             d0 = pos[i, 0] - pos[j, 0]
@@ -150,33 +136,19 @@ def viscous_forces(targets, pos, mass, h, stress, cell_coord, cell_start, dims, 
     """a_i = sum_j m_j (S_i + S_j) . grad_i W_ij with S = sigma / rho^2 (packed 6)."""
     n = targets.size
     acc = np.zeros((n, 3))
-    singular = code == GASPHER and dim > 1
-    runs = offset_runs(offsets)
-    npart = pos.shape[0]
-    cand_row = np.empty(npart, dtype=np.int64)
-    cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
-    dist2 = np.empty(npart)
-    last = (-1, -1, -1)
-    nc = 0
+    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
     for t in range(n):
         i = targets[t]
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            last = cell
         hi = h[i]
-        cut2 = (support * hi) * (support * hi)
-        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
-                          rows, dist2)
+        m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs, cand_row,
+                              cand_pos, rows, dist2, state)
         ax = 0.0
         ay = 0.0
         az = 0.0
         for k in range(m):
             j = rows[k]
             r2 = dist2[k]
-            if j == i or (r2 == 0.0 and singular) or r2 == 0.0:
+            if j == i or r2 == 0.0:
                 continue
             f = mass[j] * kernel_f(code, dim, r2, hi, norm, support)
             d0 = (pos[i, 0] - pos[j, 0]) * f
@@ -222,28 +194,14 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
     acc = np.zeros((n, 3))
     dudt = np.zeros(n)
     rate = np.zeros(n)
-    singular = code == GASPHER and dim > 1
-    runs = offset_runs(offsets)
-    npart = pos.shape[0]
-    cand_row = np.empty(npart, dtype=np.int64)
-    cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
-    dist2 = np.empty(npart)
-    last = (-1, -1, -1)
-    nc = 0
+    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
     for t in range(n):
         i = targets[t]
         if not rho[i] > 0.0:
             continue
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            last = cell
         hi = h[i]
-        cut2 = (support * hi) * (support * hi)
-        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
-                          rows, dist2)
+        m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs, cand_row,
+                              cand_pos, rows, dist2, state)
         eta_i = rho[i] * nu[i]
         ax = 0.0
         ay = 0.0
@@ -253,7 +211,7 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
         for k in range(m):
             j = rows[k]
             r2 = dist2[k]
-            if j == i or (r2 == 0.0 and singular) or r2 == 0.0:
+            if j == i or r2 == 0.0:
                 continue
             fm = -mass[j] * kernel_f(code, dim, r2, hi, norm, support)
             sf += fm
