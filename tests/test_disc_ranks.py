@@ -1,5 +1,8 @@
 """The quick discs (injection, accretion, ejection, merging) bitwise on 1, 2 and 3 ranks.
 
+200 steps each; the viscous one with its spheres and merging distance set so
+that every kind of event happens within them (``BUSY``).
+
 Particles are created and removed as functions of global state (DESIGN section 4):
 ids from the injectors' formula, removal by position, merges by mutual nearest
 pairs.  A run stopped half way and resumed on another rank count continues
@@ -48,23 +51,35 @@ def assert_same(a, b):
         assert np.array_equal(fa[k], fb[k]), k
 
 
+#: the quick viscous disc squeezed so that 200 steps see every event: the spheres close
+#: in on the injectors (ejection from the first steps, accretion after ~0.4 time units),
+#: injectors refill at half a spacing and pairs closer than 0.6 h merge
+BUSY = ["--set", "boundaries.accretion_radius=0.35", "--set", "boundaries.outer_radius=0.45",
+        "--set", "physics.merge_distance=0.6", "--set", "injection.h_min=0.5"]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("scene, steps", [("disc_inviscid", 200), ("disc_viscous", 60)])
-def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps):
+@pytest.mark.parametrize("scene, steps, extra", [("disc_inviscid", 200, []),
+                                                 ("disc_viscous", 200, BUSY)])
+def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps, extra):
     base = ["run", f"jobs/{scene}.toml", "--preset", "quick", "--steps", str(steps),
-            "--overwrite"]
+            "--overwrite", *extra]
     ref_dir = tmp_path / "p1"
     psph(1, base + ["--out", str(ref_dir)])
     ref = last_snapshot(ref_dir)
     stats = read_statistics(ref_dir / "statistics.csv")
     # the run creates particles and has a disc forming
     assert ref[0].step == steps and stats["injected_count"][-1] > 16
+    if extra:
+        # injection, accretion, ejection and merging all happened
+        for k in ("accreted_count", "ejected_count", "merged_count"):
+            assert stats[k][-1] > 0, k
     for p in (2, 3):
         psph(p, base + ["--out", str(tmp_path / f"p{p}")])
         assert_same(ref, last_snapshot(tmp_path / f"p{p}"))
     # stopped half way on 3 ranks, resumed on 2: the straight run's bits
     half = tmp_path / "half"
     psph(3, ["run", f"jobs/{scene}.toml", "--preset", "quick", "--steps", str(steps // 2),
-             "--overwrite", "--out", str(half)])
+             "--overwrite", "--out", str(half), *extra])
     psph(2, ["resume", str(half), "--steps", str(steps)])
     assert_same(ref, last_snapshot(half))
