@@ -142,6 +142,9 @@ SCHEMA = {
         "dt_max": Key(NUMBER, math.inf, positive),
         "viscous": Key(NUMBER, 0.125, in_range(0.0, 1.0, lo_open=True),
                        doc="viscous limit dt <= viscous h^2 / nu"),
+        "orbital": Key(NUMBER, 0.0, in_range(0.0, 1.0),
+                       doc="external gravity: dt <= orbital sqrt(r^3 / M) about each mass; "
+                           "0: off"),
         "energy": Key(NUMBER, 0.0, in_range(0.0, 1.0),
                       doc="internal-energy limit dt <= energy u / |du/dt|; 0: off"),
     },

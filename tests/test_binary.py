@@ -137,3 +137,18 @@ def test_resume_of_a_finished_run_says_there_is_nothing_to_do(tmp_path, capsys):
     assert main(["resume", str(tmp_path / "d"), "--steps", "3", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "nothing to do" in out and "nan" not in out
+
+
+def test_orbital_time_step_limit_is_a_fraction_of_the_dynamical_time():
+    from psph.physics.gravity import orbital_timestep
+    pos = np.array([[0.02, 0.0, 0.0], [0.3, 0.1, 0.0]])
+    assert orbital_timestep(pos, (0, 0, 0), 0.5, 0.01) == pytest.approx(0.01 * np.sqrt(0.02**3 / 0.5))
+    # and a disc scene's global step obeys it for a particle near the primary
+    sc = load_scene(DISC, "quick", ["injection.enabled=false", "time.orbital=0.01"])
+    from psph.particles import ParticleStore
+    store = ParticleStore.from_arrays({
+        "position": pos, "velocity": np.zeros((2, 3)), "mass": np.full(2, 1e-6),
+        "internal_energy": np.full(2, 1e-4), "smoothing_length": np.full(2, 1e-3),
+        "ids": np.arange(2), "fixed": np.zeros(2, bool)})
+    sim = Simulation(sc, store=store, box=(-0.6 * np.ones(3), 0.6 * np.ones(3)))
+    assert sim.dt <= 0.01 * np.sqrt(0.02**3 / 0.5) * (1 + 1e-12)

@@ -88,16 +88,32 @@ def lagrange_l1(m1: float) -> float:
     return brentq(ax, 1e-9, 1.0 - 1e-9, xtol=1e-15, rtol=4 * np.finfo(float).eps)
 
 
+def orbital_timestep(pos, centre, mass, fraction) -> float:
+    """min over particles of fraction sqrt(r^3 / M): a fixed part of the local dynamical time."""
+    if not len(pos) or fraction <= 0:
+        return math.inf
+    d = pos - np.asarray(centre)
+    r2 = np.sum(d * d, axis=1)
+    return float(fraction * np.sqrt(np.min(r2) ** 1.5 / mass))
+
+
 class BinaryGravity(Term):
-    """Both stars, frame and centrifugal terms (Coriolis: in the kicks); ``[gravity] kind = "binary"``."""
+    """Both stars, frame and centrifugal terms (Coriolis: in the kicks); ``[gravity] kind = "binary"``.
+
+    ``orbital`` > 0 adds the limit dt <= orbital sqrt(r^3 / M) about each star:
+    leapfrog's energy error on an orbit plunging towards a star goes as
+    (dt / t_dyn)^2, and the force limit C sqrt(h / |a|) lets dt / t_dyn grow
+    as sqrt(h / r) inside r = h.
+    """
 
     name = "gravity"
-    passes = ("external", "potential")
+    passes = ("external", "potential", "timestep")
     #: angular velocity of the frame (about z), read by the integrator's kicks
     frame_rotation = 1.0
 
-    def __init__(self, m1: float):
+    def __init__(self, m1: float, orbital: float = 0.0):
         super().__init__()
+        self.orbital = float(orbital)
         self.m1 = float(m1)
         self.m2 = 1.0 - self.m1
         self.x_l1 = lagrange_l1(self.m1)
@@ -113,6 +129,12 @@ class BinaryGravity(Term):
         self.count("potential")
         return roche_potential(pos, self.m1)
 
+    def timestep(self, store) -> float:
+        self.count("timestep")
+        pos = store["position"]
+        return min(orbital_timestep(pos, (0.0, 0.0, 0.0), self.m1, self.orbital),
+                   orbital_timestep(pos, (1.0, 0.0, 0.0), self.m2, self.orbital))
+
     def bound(self, pos, vel) -> np.ndarray:
         """Particles whose mechanical Jacobi energy v^2/2 + Phi_eff lies below Phi_eff(L1)."""
         return 0.5 * np.sum(vel * vel, axis=1) + roche_potential(pos, self.m1) < self.phi_l1
@@ -122,12 +144,17 @@ class PointMassGravity(Term):
     """A point mass at the origin, inertial frame; ``[gravity] kind = "point_mass"``."""
 
     name = "gravity"
-    passes = ("external", "potential")
+    passes = ("external", "potential", "timestep")
     frame_rotation = 0.0
 
-    def __init__(self, mass: float):
+    def __init__(self, mass: float, orbital: float = 0.0):
         super().__init__()
         self.mass = float(mass)
+        self.orbital = float(orbital)
+
+    def timestep(self, store) -> float:
+        self.count("timestep")
+        return orbital_timestep(store["position"], (0.0, 0.0, 0.0), self.mass, self.orbital)
 
     def _eval(self, pos, acc):
         phi = np.empty(len(pos))

@@ -69,9 +69,9 @@ def build_terms(scene) -> list:
                                        ph.viscosity_form, None, ph.viscosity_consistency))
     g = scene.gravity
     if g.kind == "binary":
-        terms.append(BinaryGravity(_primary_mass(scene)))
+        terms.append(BinaryGravity(_primary_mass(scene), scene.time.orbital))
     elif g.kind == "point_mass":
-        terms.append(PointMassGravity(g.mass))
+        terms.append(PointMassGravity(g.mass, scene.time.orbital))
     if ph.merging:
         terms.append(Merging(ph.merge_distance))
     terms.extend(build_boundary_terms(scene, terms))
