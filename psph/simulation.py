@@ -313,7 +313,8 @@ class Simulation:
         """Each owned particle's own limits (criterion -> array), from the last force evaluation.
 
         What individual time steps would use: courant C h / v_sig, force
-        C sqrt(h / |a|), energy C u / |du/dt| (when on), viscous (when on).
+        C sqrt(h / |a|), energy C u / |du/dt|, orbital C sqrt(r^3 / M), viscous
+        (each when on).
         """
         s = self.store
         ph = self.physics
@@ -327,6 +328,14 @@ class Simulation:
                 rate = np.abs(s["du_dt"])
                 out["energy"] = np.where((rate > 0) & (s["internal_energy"] > 0),
                                          ph.energy * s["internal_energy"] / rate, np.inf)
+        gravity = self.term("gravity")
+        if gravity is not None and gravity.orbital > 0:
+            pos = s["position"]
+            centres = [((0.0, 0.0, 0.0), getattr(gravity, "m1", getattr(gravity, "mass", 1.0)))]
+            if hasattr(gravity, "m2"):
+                centres.append(((1.0, 0.0, 0.0), gravity.m2))
+            out["orbital"] = np.min([gravity.orbital * np.sum((pos - c) ** 2, axis=1) ** 0.75
+                                     / np.sqrt(m) for c, m in centres], axis=0)
         visc = self.term("viscosity")
         if visc is not None and getattr(visc, "particle_dt", None) is not None \
                 and len(visc.particle_dt) == s.n:
