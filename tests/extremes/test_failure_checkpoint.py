@@ -25,33 +25,6 @@ from psph.run import resume_run, run_scene
 from psph.scene import load_scene
 from psph.simulation import SimulationError
 
-LATTICE = """
-[scene]
-name = "lattice2d"
-dimension = 2
-end_time = 1000.0
-statistics_every = 5
-snapshot_interval = 0.05
-[kernel]
-type = "cubic"
-h = 0.08
-[boundaries]
-periodic = ["x", "y"]
-[checkpoint]
-every_steps = 4
-[setup]
-kind = "lattice"
-n_per_axis = 12
-jitter = 0.3
-velocity = [0.3, -0.2, 0.0]
-"""
-
-
-@pytest.fixture
-def scene_file(tmp_path):
-    p = tmp_path / "lattice.toml"
-    p.write_text(LATTICE)
-    return str(p)
 
 
 def checkpoints(run_dir):
@@ -157,7 +130,8 @@ def test_cli_error_in_a_step_is_one_line_naming_the_checkpoint(scene_file, tmp_p
 def test_wall_clock_checkpoints_are_on_by_default(scene_file, tmp_path):
     # given a scene without a [checkpoint] section
     p = tmp_path / "plain.toml"
-    p.write_text(LATTICE.replace("[checkpoint]\nevery_steps = 4\n", ""))
+    with open(scene_file) as f:
+        p.write_text(f.read().replace("[checkpoint]\nevery_steps = 4\n", ""))
     scene = load_scene(str(p))
     # then it checkpoints every wall-clock hour and not by steps
     assert (scene.checkpoint.every_hours, scene.checkpoint.every_steps) == (1.0, 0)
