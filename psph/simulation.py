@@ -330,12 +330,7 @@ class Simulation:
                                          ph.energy * s["internal_energy"] / rate, np.inf)
         gravity = self.term("gravity")
         if gravity is not None and gravity.orbital > 0:
-            pos = s["position"]
-            centres = [((0.0, 0.0, 0.0), getattr(gravity, "m1", getattr(gravity, "mass", 1.0)))]
-            if hasattr(gravity, "m2"):
-                centres.append(((1.0, 0.0, 0.0), gravity.m2))
-            out["orbital"] = np.min([gravity.orbital * np.sum((pos - c) ** 2, axis=1) ** 0.75
-                                     / np.sqrt(m) for c, m in centres], axis=0)
+            out["orbital"] = gravity.particle_dt(s["position"])
         visc = self.term("viscosity")
         if visc is not None and getattr(visc, "particle_dt", None) is not None \
                 and len(visc.particle_dt) == s.n:

@@ -97,7 +97,31 @@ def orbital_timestep(pos, centre, mass, fraction) -> float:
     return float(fraction * np.sqrt(np.min(r2) ** 1.5 / mass))
 
 
-class BinaryGravity(Term):
+class _Gravity(Term):
+    """What the gravity terms share: the orbital time-step limit about their masses."""
+
+    name = "gravity"
+    passes = ("external", "potential", "timestep")
+    #: ((centre, mass), ...) of the attracting masses, set by each subclass
+    centres = ()
+    orbital = 0.0
+
+    def particle_dt(self, pos) -> np.ndarray:
+        """Each particle's orbital limit orbital sqrt(r^3 / M), the tightest over the masses."""
+        out = np.full(len(pos), math.inf)
+        if self.orbital > 0:
+            for c, m in self.centres:
+                r2 = np.sum((pos - np.asarray(c)) ** 2, axis=1)
+                out = np.minimum(out, self.orbital * np.sqrt(r2 ** 1.5 / m))
+        return out
+
+    def timestep(self, store) -> float:
+        self.count("timestep")
+        return min((orbital_timestep(store["position"], c, m, self.orbital)
+                    for c, m in self.centres), default=math.inf)
+
+
+class BinaryGravity(_Gravity):
     """Both stars, frame and centrifugal terms (Coriolis: in the kicks); ``[gravity] kind = "binary"``.
 
     ``orbital`` > 0 adds the limit dt <= orbital sqrt(r^3 / M) about each star:
@@ -106,8 +130,6 @@ class BinaryGravity(Term):
     as sqrt(h / r) inside r = h.
     """
 
-    name = "gravity"
-    passes = ("external", "potential", "timestep")
     #: angular velocity of the frame (about z), read by the integrator's kicks
     frame_rotation = 1.0
 
@@ -116,6 +138,7 @@ class BinaryGravity(Term):
         self.orbital = float(orbital)
         self.m1 = float(m1)
         self.m2 = 1.0 - self.m1
+        self.centres = (((0.0, 0.0, 0.0), self.m1), ((1.0, 0.0, 0.0), self.m2))
         self.x_l1 = lagrange_l1(self.m1)
         self.phi_l1 = float(roche_potential(np.array([[self.x_l1, 0.0, 0.0]]), self.m1)[0])
 
@@ -129,32 +152,21 @@ class BinaryGravity(Term):
         self.count("potential")
         return roche_potential(pos, self.m1)
 
-    def timestep(self, store) -> float:
-        self.count("timestep")
-        pos = store["position"]
-        return min(orbital_timestep(pos, (0.0, 0.0, 0.0), self.m1, self.orbital),
-                   orbital_timestep(pos, (1.0, 0.0, 0.0), self.m2, self.orbital))
-
     def bound(self, pos, vel) -> np.ndarray:
         """Particles whose mechanical Jacobi energy v^2/2 + Phi_eff lies below Phi_eff(L1)."""
         return 0.5 * np.sum(vel * vel, axis=1) + roche_potential(pos, self.m1) < self.phi_l1
 
 
-class PointMassGravity(Term):
+class PointMassGravity(_Gravity):
     """A point mass at the origin, inertial frame; ``[gravity] kind = "point_mass"``."""
 
-    name = "gravity"
-    passes = ("external", "potential", "timestep")
     frame_rotation = 0.0
 
     def __init__(self, mass: float, orbital: float = 0.0):
         super().__init__()
         self.mass = float(mass)
         self.orbital = float(orbital)
-
-    def timestep(self, store) -> float:
-        self.count("timestep")
-        return orbital_timestep(store["position"], (0.0, 0.0, 0.0), self.mass, self.orbital)
+        self.centres = (((0.0, 0.0, 0.0), self.mass),)
 
     def _eval(self, pos, acc):
         phi = np.empty(len(pos))
