@@ -29,7 +29,13 @@ from psph.boundaries.walls import wall_impulse
 
 
 def kick_velocity(v: np.ndarray, a: np.ndarray, omega: float, tau: float) -> np.ndarray:
-    """K(v, a, tau): v + tau a, with the Coriolis term of a frame rotating at omega about z."""
+    """K(v, a, tau): v + tau a, with the Coriolis term of a frame rotating at omega about z.
+
+    ``tau`` is a number or one value per row (block time steps)."""
+    if np.ndim(tau):
+        tau = np.asarray(tau, dtype=float)
+        if omega == 0.0:
+            return v + a * tau[:, None]
     if omega == 0.0:
         return v + a * tau
     b = omega * tau

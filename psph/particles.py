@@ -33,6 +33,14 @@ FIELD_TYPES = {
     "velocity_gradient": (np.float64, 9),
     "viscous_stress": (np.float64, 6),
     "kinematic_viscosity": (np.float64, 1),
+    # block time steps (psph.blocksteps): level, the ticks where the particle's
+    # step began and ends, its own time-step limit, its neighbours' finest level
+    "time_level": (np.int64, 1),
+    "tick_start": (np.int64, 1),
+    "tick_end": (np.int64, 1),
+    "dt_limit": (np.float64, 1),
+    "neighbour_level": (np.int64, 1),
+    "density_rate": (np.float64, 1),
 }
 
 #: fields every run has

@@ -237,7 +237,8 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
     t_end = ck.end_time if end_time is None else float(end_time)
     snaps = SnapshotWriter(out_dir, scene.scene.snapshot_interval, sim.time)
     snaps.restore(ck.handlers.get("snapshots", {"index": 0, "next_time": sim.time}))
-    if snaps.due(sim) and sim.time < t_end * (1 - 1e-12) and (steps is None or ck.step < steps):
+    if sim.synchronised and snaps.due(sim) and sim.time < t_end * (1 - 1e-12) and \
+            (steps is None or ck.step < steps):
         # the run stopped at its end time, on an output time: its last snapshot is the
         # one a longer run writes here, so going further starts with the next one
         snaps.index += 1
@@ -324,7 +325,7 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
                                     everyone_here=True)
             if stats.due(sim):
                 row = stats.record(sim)
-            if snaps.due(sim) and sim.time < t_end * (1 - 1e-12):
+            if sim.synchronised and snaps.due(sim) and sim.time < t_end * (1 - 1e-12):
                 _write_snapshot(snaps, sim, fail)
             if flags[0] > 0 or flags[1] > 0 or ckpt.due(sim):
                 ckpt.write(sim, handlers, t_end)
@@ -336,9 +337,11 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
             # the state before the run's last outputs: a resume that goes further
             # writes them (the last snapshot's index, the last line) the same way
             ckpt.write(sim, handlers, t_end)
-            if stats.last_step != sim.step_count:
-                row = stats.record(sim)
-            _write_snapshot(snaps, sim, fail)
+            if sim.synchronised:
+                # (block steps stopped by --steps inside a cycle: no state to report)
+                if stats.last_step != sim.step_count:
+                    row = stats.record(sim)
+                _write_snapshot(snaps, sim, fail)
             _mark_finished(out_dir, rank, sim)
     if fail_comm is not None:
         fail_comm.Free()

@@ -147,6 +147,15 @@ SCHEMA = {
                            "0: off"),
         "energy": Key(NUMBER, 0.0, in_range(0.0, 1.0),
                       doc="internal-energy limit dt <= energy u / |du/dt|; 0: off"),
+        "block_steps": Key(bool, False,
+                           doc="individual time steps on a power-of-two hierarchy "
+                               "(docs/timesteps.md); false: one global step"),
+        "block_levels": Key(int, 16, in_range(1, 40),
+                            doc="block steps: levels below the cycle (finest step = cycle / "
+                                "2^levels)"),
+        "block_limiter": Key(int, 2, in_range(1, 40),
+                             doc="block steps: a particle's level is at most this many levels "
+                                 "coarser than any neighbour's (2: steps within a factor 4)"),
     },
     "boundaries": {
         "periodic": Key(list, [], doc='periodic axes, e.g. ["x", "y"]'),

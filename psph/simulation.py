@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from psph import integrate
+from psph.blocksteps import FIELDS as BLOCK_FIELDS, BlockClock
 from psph.kernels import get_kernel
 from psph.neighbours import build_cell_grid
 from psph.particles import ParticleStore
@@ -167,6 +168,13 @@ class Simulation:
         self.domain = domain
         self.store = store
         self.terms = build_terms(scene)
+        t = scene.time
+        #: the block time-step hierarchy (psph.blocksteps), or None: one global step
+        self.block = BlockClock(t.block_levels, t.block_limiter) if t.block_steps else None
+        if self.block is not None:
+            for f in BLOCK_FIELDS:
+                store.add_field(f)
+            BlockClock.start(self)
         self.hydro = self.terms[0]
         self._pass = {p: [t for t in self.terms if p in t.passes] for p in PASSES}
         for t in self.terms:
@@ -182,16 +190,37 @@ class Simulation:
                 float(store["ids"].max()) if store.n else -1.0)) + 1
             self.apply_boundaries(0.0)
             self.compute_forces()
+            if self.block is not None:
+                self.block_dt_limits(slice(None))
         self.dt = float(dt) if dt is not None else self.next_dt()
 
     def term(self, name: str):
         """The scene's term of that name, or None when the scene does not have it."""
         return next((t for t in self.terms if t.name == name), None)
 
-    def apply_boundaries(self, dt_half: float) -> None:
-        """The boundary pass: sinks, merging, injection (may change the particle set)."""
+    def apply_boundaries(self, dt_half) -> None:
+        """The boundary pass: sinks, merging, injection (may change the particle set).
+
+        ``dt_half`` is the time from the particles' last kick to now (None with block
+        steps: each particle's own, :meth:`predict_tau`)."""
         for t in self._pass["boundary"]:
             t.boundary(self, dt_half)
+
+    @property
+    def synchronised(self) -> bool:
+        """Every particle's step ends now (always true with one global step)."""
+        return self.block is None or BlockClock.tick(self) == 0
+
+    def predict_tau(self, dt_half):
+        """The time from each particle's last kick to now: ``dt_half`` (a number) with one
+        global step, one value per owned particle with block steps."""
+        return dt_half if self.block is None else self.block.predict_tau(self)
+
+    def at_step_end(self) -> np.ndarray:
+        """Owned particles whose step ends now (all of them with one global step)."""
+        if self.block is None:
+            return np.ones(self.store.n, dtype=bool)
+        return self.block.at_step_end(self)
 
     def potential(self, pos) -> np.ndarray:
         """External potential (per unit mass) at positions ``pos``; zero without gravity."""
@@ -201,11 +230,14 @@ class Simulation:
         return phi
 
     # -- the physics of one force evaluation ------------------------------
-    def compute_forces(self, velocity=None, internal_energy=None):
+    def compute_forces(self, velocity=None, internal_energy=None, active=None):
         """Density, equation of state and forces at the current positions.
 
         ``velocity`` and ``internal_energy`` are the predicted values at the
-        end of the step (KDK); they default to the stored ones.
+        end of the step (KDK); they default to the stored ones.  ``active``
+        (block steps): the owned particles whose density and forces are
+        computed, before the limiter's wake-ups; the others keep theirs.
+        Returns the mask of the particles computed (None: all).
         """
         s = self.store
         ph = self.physics
@@ -214,6 +246,9 @@ class Simulation:
         u = s["internal_energy"] if internal_energy is None else internal_energy
         owned = {"position": s["position"], "velocity": vel, "mass": s["mass"],
                  "smoothing_length": s["smoothing_length"], "ids": s["ids"]}
+        if self.block is not None:
+            owned["time_level"] = s["time_level"]
+            owned["tick_start"] = s["tick_start"]
         ghosts = self.domain.ghost_import(owned, self.cutoff)
         ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned}
         grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
@@ -223,6 +258,10 @@ class Simulation:
         inv[grid.order] = np.arange(grid.order.size)
         where = inv[: s.n]
         perm = np.argsort(where, kind="stable")
+        if active is not None:
+            # block steps: only the active particles (and those the limiter wakes)
+            active = self.block.activate(self, srt, grid, s.n, active, self.cutoff)
+            perm = perm[active[perm]]
         ctx = PassContext(k, where[perm], perm, grid.order, srt["position"], srt["velocity"],
                           srt["mass"], srt["smoothing_length"], grid.cell_coord,
                           grid.cell_start, grid.dims, grid.offsets)
@@ -262,11 +301,44 @@ class Simulation:
         du_dt[perm] += dudt_t
         for t in self._pass["force"][1:]:
             t.force(s, ctx, second, acc, du_dt)
-        for t in self._pass["external"]:
-            t.external(self, s["position"], acc)
-        s["acceleration"] = acc
-        s["du_dt"] = du_dt if ph.eos == IDEAL else 0.0
+        if active is None:
+            for t in self._pass["external"]:
+                t.external(self, s["position"], acc)
+            s["acceleration"] = acc
+            s["du_dt"] = du_dt if ph.eos == IDEAL else 0.0
+        else:
+            rows = np.flatnonzero(active)
+            acc_a = acc[rows]
+            for t in self._pass["external"]:
+                t.external(self, s["position"][rows], acc_a)
+            s["acceleration"][rows] = acc_a
+            s["du_dt"][rows] = du_dt[rows] if ph.eos == IDEAL else 0.0
         s["signal_speed"][perm] = vsig
+        if self.block is not None:
+            self._block_limits(ctx, srt)
+        return active
+
+    def block_dt_limits(self, rows) -> None:
+        """Block steps: ``dt_limit`` of these owned rows, the tightest of
+        :meth:`timestep_limits` and dt_max, from their closed state (as :meth:`next_dt`)."""
+        s = self.store
+        lim = self.timestep_limits()
+        if "force" in lim:
+            lim["force"][s["fixed"]] = np.inf  # walls do not move (as in next_dt)
+        dt = np.full(s.n, self.physics.dt_max)
+        for v in lim.values():
+            dt = np.minimum(dt, v)
+        s["dt_limit"][rows] = dt[rows]
+
+    def _block_limits(self, ctx, srt) -> None:
+        """Block steps: the computed particles' neighbours' finest level (the limiter's
+        input at their next opening)."""
+        from psph.blocksteps import finest_neighbour_level
+
+        s = self.store
+        s["neighbour_level"][ctx.perm] = finest_neighbour_level(
+            ctx.targets, srt["position"], srt["time_level"], self.cutoff, ctx.cell_coord,
+            ctx.cell_start, ctx.dims, ctx.offsets)
 
     def _check_isolated(self) -> None:
         """A particle with no neighbour: an error, unless the scene lets it fly ballistically."""
@@ -338,7 +410,14 @@ class Simulation:
         return out
 
     def step(self, dt_limit: float | None = None) -> float:
-        """Advance one kick-drift-kick step; returns the dt taken."""
+        """Advance one kick-drift-kick step (block steps: one substep); returns the dt taken."""
+        if self.block is not None:
+            from psph.blocksteps import substep
+
+            dt = substep(self, dt_limit)
+            self.step_count += 1
+            self.dt = dt if dt > 0 else self.dt
+            return dt
         dt = self.dt if dt_limit is None else min(self.dt, dt_limit)
         integrate.kdk_step(self, dt)
         self.time += dt

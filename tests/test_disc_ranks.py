@@ -83,3 +83,41 @@ def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps, e
              "--overwrite", "--out", str(half), *extra])
     psph(2, ["resume", str(half), "--steps", str(steps)])
     assert_same(ref, last_snapshot(half))
+
+
+def newest_checkpoint_counters(out):
+    import glob
+
+    import h5py
+
+    with h5py.File(sorted(glob.glob(os.path.join(out, "checkpoints", "*.h5")))[-1]) as f:
+        return dict(f["Counters"].attrs)
+
+
+#: block time steps: the quick viscous disc with BUSY's spheres to t = 0.3 (581 substeps:
+#: injection, accretion, ejection, limiter wake-ups; levels 0..4), and with all of BUSY
+#: to t = 0.12 (62 substeps) for merging
+@pytest.mark.slow
+@pytest.mark.parametrize("end, stop, extra, events", [
+    (0.3, 293, BUSY[:4], ("injected_count", "accreted_count", "ejected_count", "block_woken")),
+    (0.12, 31, BUSY, ("injected_count", "ejected_count", "merged_count"))])
+def test_block_steps_bitwise_on_1_2_3_ranks_and_resumed_inside_a_cycle(tmp_path, end, stop,
+                                                                       extra, events):
+    base = ["run", "jobs/disc_viscous.toml", "--preset", "quick", "--end-time", str(end),
+            "--overwrite", "--set", "time.block_steps=true", *extra]
+    ref_dir = tmp_path / "p1"
+    psph(1, base + ["--out", str(ref_dir)])
+    ref = last_snapshot(ref_dir)
+    c = newest_checkpoint_counters(ref_dir)
+    for k in events:
+        assert c[k] > 0, k
+    assert ref[0].time == end
+    for p in (2, 3):
+        psph(p, base + ["--out", str(tmp_path / f"p{p}")])
+        assert_same(ref, last_snapshot(tmp_path / f"p{p}"))
+    # stopped inside a cycle on 3 ranks, resumed on 2: the straight run's bits
+    half = tmp_path / "half"
+    psph(3, base + ["--steps", str(stop), "--out", str(half)])
+    assert newest_checkpoint_counters(half)["block_tick"] != 0  # inside a cycle
+    psph(2, ["resume", str(half)])
+    assert_same(ref, last_snapshot(half))

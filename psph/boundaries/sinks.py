@@ -37,8 +37,10 @@ class Sinks(Term):
         local = np.zeros(6)
         if gone.any():
             m = s["mass"]
-            vel = s["velocity"] + s["acceleration"] * dt_half
-            u = s["internal_energy"] + s["du_dt"] * dt_half
+            tau = sim.predict_tau(dt_half)  # one per particle with block steps
+            vel = s["velocity"] + s["acceleration"] * np.reshape(tau, (-1, 1) if np.ndim(tau)
+                                                                 else ())
+            u = s["internal_energy"] + s["du_dt"] * tau
             e = m * (0.5 * np.sum(vel * vel, axis=1) + u + sim.potential(pos))
             local[:] = (acc.sum(), m[acc].sum(), e[acc].sum(),
                         out.sum(), m[out].sum(), e[out].sum())

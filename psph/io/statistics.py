@@ -87,9 +87,14 @@ class StatisticsMonitor:
         self.last_step = d.get("last_step")
         self.p0 = np.asarray(d["p0"], dtype=float) if "p0" in d else None
         if step is not None and self.path and self.rank == 0 and os.path.exists(self.path):
-            truncate_statistics(self.path, step, self.every)
+            truncate_statistics(self.path, step, self.every, self.last_step)
 
     def due(self, sim) -> bool:
+        """Every ``every`` steps; with block steps, at the first synchronised state
+        ``every`` or more (sub)steps after the last line."""
+        if getattr(sim, "block", None) is not None:
+            return sim.synchronised and (self.last_step is None
+                                         or sim.step_count - self.last_step >= self.every)
         return sim.step_count % self.every == 0
 
     def record(self, sim) -> dict:
@@ -142,8 +147,9 @@ def angular_momentum(sim) -> np.ndarray:
     return sim.domain.sum(local)
 
 
-def truncate_statistics(path: str, step: int, every: int) -> None:
-    """Keep the header and the lines of steps < ``step`` (and ``step`` itself when due).
+def truncate_statistics(path: str, step: int, every: int, last_step: int | None = None) -> None:
+    """Keep the header and the lines of steps < ``step`` (and ``step`` itself when the
+    checkpoint's monitor had written it: ``last_step``; without it, when due).
 
     A resumed run continues from a checkpoint at ``step``; lines a killed run
     wrote after it, and the unscheduled last line of a run that stopped there,
@@ -159,7 +165,8 @@ def truncate_statistics(path: str, step: int, every: int) -> None:
             continue  # a line cut short by a kill
         if not line.endswith("\n"):
             continue
-        if s < step or (s == step and s % every == 0):
+        at_step = s % every == 0 if last_step is None else s == last_step
+        if s < step or (s == step and at_step):
             keep.append(line)
     tmp = path + ".tmp"
     with open(tmp, "w") as f:

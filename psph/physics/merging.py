@@ -97,10 +97,22 @@ class Merging(Term):
         if not hmax > 0:
             return
         owned = {k: s[k] for k in GHOST_FIELDS}
+        if sim.block is not None:
+            # block steps: only particles whose steps end now merge (their states are
+            # at the same time); the others are left out like walls
+            owned["fixed"] = s["fixed"] | ~sim.at_step_end()
         ghosts = sim.domain.ghost_import(owned, 2.0 * self.fraction * hmax)
         ext = {k: np.concatenate((owned[k], ghosts[k])) for k in GHOST_FIELDS}
-        pairs = mutual_pairs(ext["position"], ext["smoothing_length"], ext["ids"], ext["fixed"],
-                             self.fraction, sim.dim)
+        if sim.block is not None:
+            # only the few particles at a step end take part: search among them alone
+            # (excluded rows never pair, so the pairs are the same)
+            keep = np.flatnonzero(~ext["fixed"])
+            sub = mutual_pairs(ext["position"][keep], ext["smoothing_length"][keep],
+                               ext["ids"][keep], ext["fixed"][keep], self.fraction, sim.dim)
+            pairs = keep[sub]
+        else:
+            pairs = mutual_pairs(ext["position"], ext["smoothing_length"], ext["ids"],
+                                 ext["fixed"], self.fraction, sim.dim)
         a, b = pairs[:, 0], pairs[:, 1]
         write = a[a < s.n]                       # this rank owns the lower id: the survivor
         partner = b[a < s.n]

@@ -288,7 +288,7 @@ class PhysicalViscosity(Term):
 
     def _limit(self, store, ctx, stiff) -> None:
         nu = store["kinematic_viscosity"]
-        s = np.empty(store.n)
+        s = np.zeros(store.n)  # rows outside ctx (inactive, block steps): no limit
         s[ctx.perm] = stiff
         with np.errstate(divide="ignore"):
             self.particle_dt = np.where(nu > 0, self.courant * store["smoothing_length"] ** 2
@@ -310,10 +310,8 @@ class PhysicalViscosity(Term):
         if self.consistency > 0:
             # no stress where the neighbours do not sample the kernel: there the
             # gradient is off by the moment's factor and nu ~ c_s^2 heats on it
-            c = np.empty(store.n)
-            c[ctx.perm] = moment
-            bad = (c > self.consistency) | (c < 1.0 / self.consistency)
-            store["kinematic_viscosity"][bad] = 0.0
+            bad = (moment > self.consistency) | (moment < 1.0 / self.consistency)
+            store["kinematic_viscosity"][ctx.perm[bad]] = 0.0
         self._limit(store, ctx, stiff)
         heat = np.empty(store.n)
         stress_and_heating(store["velocity_gradient"], store["kinematic_viscosity"],
@@ -341,7 +339,7 @@ class PhysicalViscosity(Term):
             5.0 / 3.0, (k.dim + 2) / 3.0)
         acc[ctx.perm] += a
         du_dt[ctx.perm] += heat
-        busy = np.empty(store.n)
+        busy = np.zeros(store.n)
         busy[ctx.perm] = rate
         busy *= store["kinematic_viscosity"]
         with np.errstate(divide="ignore"):

@@ -1,0 +1,99 @@
+"""Block time steps against one global step, side by side from one disc checkpoint.
+
+    python benchmarks/block_speedup.py runs/disc_viscous_h5e-3 [--span 2e-3] [--repeat 1]
+
+Loads the run's newest valid checkpoint, and for each mode (global step, block
+steps) starts a fresh simulation from it (forces recomputed, so both start
+from the same state) on one rank, advances it by ``--span`` of simulated time,
+and reports the wall time, the steps (substeps) taken, the force evaluations
+per particle (active particle updates / N), the energy change of the gas
+present, and the level histogram at the end.  Figures are printed and written
+to ``benchmarks/results/block_speedup_<run>.json``; the ratio of the two
+wall times is the speed-up.  Runs the modes alternately ``--repeat`` times and
+reports medians (the machine may be shared).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+import tomllib
+
+import numpy as np
+
+from psph.io.checkpoint import newest_valid_checkpoint, read_checkpoint
+from psph.particles import ParticleStore
+from psph.scene import resolve
+from psph.simulation import Simulation
+
+RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
+
+
+def start(ck, block: bool):
+    raw = tomllib.loads(ck.scene_text)
+    raw.setdefault("time", {})["block_steps"] = block
+    scene = resolve(raw, f"{ck.path} [scene]")
+    arrays = ck.arrays
+    by_id = np.argsort(arrays["ids"], kind="stable")
+    arrays = {k: v[by_id] for k, v in arrays.items() if k in
+              ("position", "velocity", "mass", "internal_energy", "smoothing_length", "ids",
+               "fixed", "acceleration", "du_dt")}
+    sim = Simulation(scene, store=ParticleStore.from_arrays(arrays),
+                     time=ck.time, step=ck.step, box=(ck.box_lo, ck.box_hi))
+    sim.counters.update({k: v for k, v in ck.counters.items() if not k.startswith("block_")})
+    return sim
+
+
+def advance(sim, span):
+    t_end = sim.time + span
+    e0 = sim.totals()
+    steps = 0
+    t0 = time.perf_counter()
+    while sim.time < t_end * (1 - 1e-12):
+        sim.step(t_end - sim.time)
+        steps += 1
+    wall = time.perf_counter() - t0
+    e1 = sim.totals()
+    c = sim.counters
+    updates = int(c.get("block_active", 0)) if sim.block is not None else steps * sim.store.n
+    out = {"wall_s": wall, "steps": steps, "n_end": sim.store.n,
+           "updates_per_particle": updates / max(sim.store.n, 1),
+           "energy_change_of_gas": (e1["total"] - e0["total"]) / abs(e0["total"])}
+    if sim.block is not None:
+        lev = sim.store["time_level"]
+        out["level_counts"] = np.bincount(lev, minlength=int(lev.max()) + 1).tolist()
+        out["woken"] = int(c.get("block_woken", 0))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run")
+    ap.add_argument("--span", type=float, default=2e-3)
+    ap.add_argument("--repeat", type=int, default=1)
+    args = ap.parse_args(argv)
+    path = newest_valid_checkpoint(args.run)
+    ck = read_checkpoint(path)
+    runs = {"global": [], "block": []}
+    for _ in range(args.repeat):
+        for mode in runs:
+            sim = start(ck, mode == "block")
+            runs[mode].append(advance(sim, args.span))
+            print(mode, runs[mode][-1], flush=True)
+    med = {m: float(np.median([r["wall_s"] for r in rs])) for m, rs in runs.items()}
+    result = {"run": args.run, "checkpoint": path, "time": ck.time, "n": ck.n_total,
+              "span": args.span, "machine": f"{platform.node()} {platform.processor()} "
+              f"{os.cpu_count()} cpus", "runs": runs, "median_wall_s": med,
+              "speedup": med["global"] / med["block"]}
+    print(f"speed-up (median wall, global / block): {result['speedup']:.2f}")
+    os.makedirs(RESULTS, exist_ok=True)
+    name = os.path.basename(os.path.normpath(args.run))
+    with open(os.path.join(RESULTS, f"block_speedup_{name}.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    return result
+
+
+if __name__ == "__main__":
+    main()
