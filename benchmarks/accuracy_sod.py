@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from psph.analysis.shocktube import compare_snapshot
+from psph.kernels import get_kernel
 from psph.run import run_scene
 from psph.scene import load_scene
 
@@ -37,7 +38,7 @@ def study(scene_path, ratios, kernels, factor=1, extra=()):
         for ratio in ratios:
             h = ratio * dx
             # walls at least as thick as the kernel support, so no particle leaks through
-            support = 2.0 if kernel == "cubic" else base.kernel.cutoff
+            support = get_kernel(kernel, base.dim, base.kernel.cutoff).support
             n_fixed = max(5 * factor, int(np.ceil(support * ratio)) + 1)
             sets = [f"kernel.type={kernel}", f"kernel.h={h!r}", f"setup.n_particles={n}",
                     f"kernel.normalisation={norm}", f"kernel.self_term={self_term}",

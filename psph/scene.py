@@ -72,7 +72,8 @@ SCHEMA = {
         "type": Key(str, "gasper", choices=tuple(KERNELS)),
         "h": Key(NUMBER, check=positive, doc="smoothing length (constant for SPH and GASPHER)"),
         "cutoff": Key(NUMBER, 4.0, in_range(1.0, 20.0, lo_open=True),
-                      doc="truncation radius l in units of h (Gaussian, GASPHER)"),
+                      doc="truncation radius l in units of h (Gaussian, GASPHER; the compact "
+                          "kernels have their own support: cubic, Wendland 2, quintic 3)"),
         "normalisation": Key(str, "unit", choices=("unit", "printed"),
                              doc="GASPHER 1D: unit integral, or eq. 8 as printed (integral 2)"),
         "self_term": Key(str, "auto", choices=("auto", "include", "exclude", "volume"),

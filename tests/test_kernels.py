@@ -5,9 +5,13 @@ import numpy as np
 import pytest
 from scipy import integrate, special
 
-from psph.kernels import KERNELS, get_kernel
+from psph.kernels import KERNELS, _f_array, get_kernel
+from psph.scene import resolve
+from psph.simulation import Simulation
 
 DIMS = (1, 2, 3)
+#: kernels with a fixed compact support (no truncation): registry key -> support in h
+COMPACT = {"cubic": 2.0, "quintic": 3.0, "wendland_c2": 2.0, "wendland_c4": 2.0}
 
 
 def enclosed(kernel, h, rmax):
@@ -15,7 +19,7 @@ def enclosed(kernel, h, rmax):
     d = kernel.dim
     shell = {1: lambda r: 2.0, 2: lambda r: 2 * math.pi * r, 3: lambda r: 4 * math.pi * r * r}[d]
     f = lambda r: shell(r) * float(kernel.w(np.array([r]), h)[0])
-    pts = [h, 2 * h] if rmax > 2 * h else None
+    pts = [p for p in (h, 2 * h) if p < rmax] or None
     val, _ = integrate.quad(f, 0.0, rmax, points=pts, epsabs=1e-14, epsrel=1e-13, limit=400)
     return val
 
@@ -27,8 +31,15 @@ def test_kernel_integrates_to_one(name, dim):
     k = get_kernel(name, dim)
     h = 0.37
     total = enclosed(k, h, k.radius(h) * (1 - 1e-15))
-    # then the integral is 1 to 1e-6 (the truncation losses are < 1e-6 at l = 4)
-    assert abs(total - 1.0) < 1e-6
+    # then the integral is 1 to 1e-6 (the truncation losses are < 1e-6 at l = 4),
+    # to 1e-12 for the compact kernels, which lose nothing
+    assert abs(total - 1.0) < (1e-12 if name in COMPACT else 1e-6)
+
+
+@pytest.mark.parametrize("name", sorted(KERNELS))
+def test_compact_kernels_have_their_own_support_and_ignore_the_cutoff(name):
+    k = get_kernel(name, 3, cutoff=7.0)
+    assert k.support == COMPACT.get(name, 7.0)
 
 
 def test_printed_gasper_1d_integrates_to_two():
@@ -71,8 +82,74 @@ def test_radial_derivative_matches_central_differences(name, dim):
 
 
 def test_unknown_kernel_is_refused_with_the_accepted_names():
-    with pytest.raises(ValueError, match="accepted: cubic, gaussian, gasper"):
+    with pytest.raises(ValueError, match="accepted: cubic, gaussian, gasper, quintic, "
+                                         "wendland_c2, wendland_c4$"):
         get_kernel("wendland", 3)
+
+
+@pytest.mark.parametrize("name", sorted(COMPACT))
+@pytest.mark.parametrize("dim", DIMS)
+def test_compact_kernels_are_smooth_at_their_knots_and_vanish_at_the_support(name, dim):
+    # given a compact kernel, W and dW/dr are continuous across the spline knots
+    # (q = 1, 2) and go to zero at the support; (dW/dr)/r is finite at r = 0
+    k = get_kernel(name, dim)
+    h = 0.7
+    w0 = float(k.w(np.array([0.0]), h)[0])
+    slope = np.abs(k.dwdr(np.linspace(0.0, k.radius(h), 2001), h)).max()
+    for q in (1.0, 2.0):
+        if q < k.support:
+            r = np.array([q * h * (1 - 1e-10), q * h * (1 + 1e-10)])
+            assert abs(np.diff(k.w(r, h))[0]) < 1e-8 * w0
+            assert abs(np.diff(k.dwdr(r, h))[0]) < 1e-8 * slope
+    edge = np.array([k.radius(h) * (1 - 1e-6)])
+    assert 0.0 <= k.w(edge, h)[0] < 1e-12 * w0
+    assert abs(k.dwdr(edge, h)[0]) < 1e-9 * slope
+    assert k.w(np.array([k.radius(h) * (1 + 1e-12)]), h)[0] == 0.0
+    f = _f_array(k.code, k.dim, np.array([0.0, (1e-6 * h) ** 2]), h, k.norm, k.support)
+    assert np.isfinite(f[0]) and f[0] < 0 and abs(f[0] - f[1]) < 1e-5 * abs(f[0])
+
+
+@pytest.mark.parametrize("name", sorted(COMPACT))
+@pytest.mark.parametrize("dim", DIMS)
+def test_compact_kernels_decrease_monotonically(name, dim):
+    k = get_kernel(name, dim)
+    w = k.w(np.linspace(0.0, k.radius(1.0), 3001), 1.0)
+    assert np.all(np.diff(w) <= 0.0) and np.all(w >= 0.0)
+
+
+#: rho / rho_true - 1 that summation density gives on a perfect periodic lattice
+#: (every particle the same), bounds set from the values measured in 1D, 2D and
+#: 3D (docs/method.md lists them), for h = 1.2 dx and 1.5 dx; the Gaussian and
+#: GASPHER truncated at l = 3.  GASPHER's paper form excludes the self term, so
+#: its density is 37-62 % low (docs/method.md, "the self term").
+LATTICE_BIAS = {
+    "cubic": {1.2: (-2.5e-3, 2.5e-3), 1.5: (-5e-3, 5e-3)},
+    "gaussian": {1.2: (-8e-4, 8e-4), 1.5: (-5e-4, 5e-4)},
+    "gasper": {1.2: (-0.65, -0.45), 1.5: (-0.55, -0.35)},
+    "quintic": {1.2: (-8e-5, 8e-5), 1.5: (-2.5e-4, 2.5e-4)},
+    "wendland_c2": {1.2: (-2.2e-2, 2.2e-2), 1.5: (-6e-3, 6e-3)},
+    "wendland_c4": {1.2: (-1.6e-2, 1.6e-2), 1.5: (-4e-3, 4e-3)},
+}
+
+
+@pytest.mark.parametrize("name", sorted(KERNELS))
+@pytest.mark.parametrize("dim", DIMS)
+@pytest.mark.parametrize("h_over_dx", (1.2, 1.5))
+def test_uniform_lattice_summation_density_is_within_the_measured_bias(name, dim, h_over_dx):
+    # given a scene of a perfect periodic lattice of unit density with this kernel
+    n = {1: 32, 2: 16, 3: 10}[dim]
+    scene = resolve({
+        "scene": {"name": "lattice", "dimension": dim, "end_time": 1.0},
+        "kernel": {"type": name, "h": h_over_dx / n, "cutoff": 3.0},
+        "boundaries": {"periodic": ["x", "y", "z"][:dim]},
+        "setup": {"kind": "lattice", "n_per_axis": n},
+    })
+    # when the simulation computes its summation density
+    rho = Simulation(scene).store["density"]
+    # then every particle has the same density, off from 1 by the measured bias
+    assert np.ptp(rho) < 1e-13
+    lo, hi = LATTICE_BIAS[name][h_over_dx]
+    assert lo <= rho.mean() - 1.0 <= hi
 
 
 def test_gasper_self_term_cannot_be_included_in_3d():

@@ -6,6 +6,7 @@ import sys
 import pytest
 
 from psph.cli import main
+from psph.kernels import KERNELS
 from psph.scene import SceneError, load_scene, parse_assignment
 
 JOBS = os.path.join(os.path.dirname(__file__), "..", "jobs")
@@ -19,7 +20,7 @@ def error_line(capsys, argv):
 
 
 @pytest.mark.parametrize("scene", ["sod_a", "sod_b", "blast"])
-@pytest.mark.parametrize("kernel", ["cubic", "gaussian", "gasper"])
+@pytest.mark.parametrize("kernel", sorted(KERNELS))
 def test_shipped_scenes_validate_with_every_kernel(scene, kernel):
     s = load_scene(os.path.join(JOBS, f"{scene}.toml"), overrides=[f"kernel.type={kernel}"])
     assert s.kernel.type == kernel and s.setup.n_particles == 2001 and s.kernel.h == 0.05
@@ -40,7 +41,8 @@ def test_scene_is_frozen():
     ("kernel.hh=0.05", "[kernel] unknown key 'hh'; accepted keys: type, h,"),
     ("kernel.h=-0.05", "[kernel] h = -0.05: must be > 0"),
     ("kernel.h=\"big\"", "[kernel] h = 'big' (str): expected a number"),
-    ("kernel.type=wendland", "[kernel] type = 'wendland': accepted values are 'cubic', 'gaussian', 'gasper'"),
+    ("kernel.type=wendland", "[kernel] type = 'wendland': accepted values are 'cubic', 'gaussian', "
+                             "'gasper', 'quintic', 'wendland_c2', 'wendland_c4'"),
     ("scene.dimension=4", "[scene] dimension = 4: accepted values are 1, 2, 3"),
     ("setup.kind=disc", "[setup] kind = 'disc': accepted values are"),
     ("eos.gamma=1", "[eos] gamma = 1.0: must be in (1.0, 10.0]"),
@@ -164,3 +166,12 @@ def test_impossible_run_limits_are_usage_errors(capsys, argv, fragment):
 def test_non_finite_numbers_are_refused(capsys, override, fragment):
     rc, lines = error_line(capsys, ["run", SOD, "--set", override])
     assert rc == 2 and fragment in lines[0]
+
+
+def test_3d_tube_cross_section_check_uses_the_kernels_own_support():
+    # given a tube whose cross-section (7 dx) is wide enough for l = 2 but not for the
+    # quintic spline's fixed support of 3 h, which ignores the cutoff
+    sets = ["setup.n_cross=7", "kernel.cutoff=2.0"]
+    assert load_scene(os.path.join(JOBS, "sod_3d.toml"), overrides=sets + ["kernel.type=gaussian"])
+    with pytest.raises(SceneError, match="twice the kernel support 0.04:"):
+        load_scene(os.path.join(JOBS, "sod_3d.toml"), overrides=sets + ["kernel.type=quintic"])

@@ -1,7 +1,8 @@
 """Summation density (eq. A10): rho_i = sum_j m_j W_ij.
 
-The self term j = i is included for the cubic spline and the Gaussian and
-excluded for GASPHER (the paper's i != j; in 2D/3D W(0) is infinite).
+The self term j = i is included for the cubic and quintic splines, the
+Wendland kernels and the Gaussian, and excluded for GASPHER (the paper's
+i != j; in 2D/3D W(0) is infinite).
 Coincident distinct particles (r = 0) are skipped for GASPHER rather than
 turned into inf; merging (section 5.2) is what removes them physically.
 """
@@ -12,7 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
-from psph.kernels import CUBIC, GASPHER, GAUSSIAN, kernel_w
+from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
+                          kernel_w)
 from psph.neighbours import cell_candidates, offset_runs, select_within
 
 
@@ -51,7 +53,20 @@ def density_sum(targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
         if dim == 2:
             return _density_loop(CUBIC, 2, targets, pos, mass, h, cell_coord, cell_start,
                                  dims, offsets, norm, support, self_term)
-    # 1D (all kernels) and anything else: the generic loop, branching per pair
+    elif code == QUINTIC:
+        if dim == 3:
+            return _density_loop(QUINTIC, 3, targets, pos, mass, h, cell_coord, cell_start,
+                                 dims, offsets, norm, support, self_term)
+    elif code == WENDLAND_C2:
+        if dim == 3:
+            return _density_loop(WENDLAND_C2, 3, targets, pos, mass, h, cell_coord, cell_start,
+                                 dims, offsets, norm, support, self_term)
+    elif code == WENDLAND_C4:
+        if dim == 3:
+            return _density_loop(WENDLAND_C4, 3, targets, pos, mass, h, cell_coord, cell_start,
+                                 dims, offsets, norm, support, self_term)
+    # 1D (all kernels), 2D quintic and Wendland (a copy each costs ~3 s of compile
+    # time in every fresh checkout) and anything else: the generic loop, branching per pair
     return _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start,
                          dims, offsets, norm, support, self_term)
 

@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from psph.kernels import CUBIC, GASPHER, GAUSSIAN, kernel_f
+from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
+                          kernel_f)
 from psph.neighbours import cell_candidates, offset_runs, select_within
 
 NO_VISCOSITY, MONAGHAN, PRESSURE_MULTIPLIED = 0, 1, 2
@@ -87,7 +88,22 @@ def hydro_forces(targets, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_sta
         if dim == 2:
             return _hydro_loop(CUBIC, 2, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
                                cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
-    # 1D (all kernels) and anything else: the generic loop
+    elif code == QUINTIC:
+        if dim == 3:
+            return _hydro_loop(QUINTIC, 3, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+    elif code == WENDLAND_C2:
+        if dim == 3:
+            return _hydro_loop(WENDLAND_C2, 3, targets, pos, vel, mass, h, rho, pres, cs,
+                               cell_coord, cell_start, dims, offsets, norm, support, av, alpha,
+                               beta, xi)
+    elif code == WENDLAND_C4:
+        if dim == 3:
+            return _hydro_loop(WENDLAND_C4, 3, targets, pos, vel, mass, h, rho, pres, cs,
+                               cell_coord, cell_start, dims, offsets, norm, support, av, alpha,
+                               beta, xi)
+    # 1D (all kernels), 2D quintic and Wendland (a copy each costs ~3 s of compile
+    # time in every fresh checkout) and anything else: the generic loop
     return _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
                        cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
 

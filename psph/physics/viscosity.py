@@ -44,6 +44,8 @@ import numpy as np
 from numba import njit
 
 from psph.kernels import kernel_f
+# numba inlines kernel_f into these loops but keys their on-disk cache on this file
+# alone: after a change to psph/kernels.py, stale *.nbi/*.nbc here keep the old kernel
 from psph.neighbours import neighbours_within, walk_buffers
 from psph.physics.terms import Term
 

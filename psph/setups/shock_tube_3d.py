@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from psph.kernels import get_kernel
 from psph.scene import NUMBER, Key, non_negative, positive
 from psph.setups.shock_tube import STATE_KEYS, check_interface
 
@@ -40,7 +41,8 @@ def check(d: dict):
                 f"[\"y\", \"z\"] (got {d['boundaries']['periodic']!r})")
     k = d["kernel"]
     dx = (s["x_max"] - s["x_min"]) / s["n_x"]
-    support = 2.0 if k["type"] == "cubic" else k["cutoff"]
+    # the kernel's own support: fixed for the compact kernels, cutoff l for the others
+    support = get_kernel(k["type"], 3, k["cutoff"]).support
     # one-period images only, and no particle may meet its own image
     if 2.0 * support * k["h"] >= s["n_cross"] * dx:
         return (f"n_cross = {s['n_cross']} gives a cross-section {s['n_cross'] * dx:g} not wider "
