@@ -36,7 +36,8 @@ from psph.physics.hydro import MONAGHAN, hydro_forces
 
 #: Mean number of neighbours inside the support, per dimension.
 NEIGHBOURS = {1: 10, 2: 40, 3: 100}
-#: Truncation radius l (units of h) of the Gaussian and GASPHER kernels.
+#: Truncation radius l (units of h) of the Gaussian and GASPHER kernels (the
+#: compact kernels keep their own support).
 CUTOFF = 3.0
 #: Uniform random offset of the lattice points, in spacings.
 JITTER = 0.2
@@ -231,13 +232,13 @@ def run_cases(quick: bool = False, repeats: int | None = None, density_fn=densit
     return records
 
 
-_HEAD = (f"{'dim':>3} {'kernel':<8} {'loop':<7} {'cpc':>3} {'targets':>8} {'nngb':>6} "
+_HEAD = (f"{'dim':>3} {'kernel':<11} {'loop':<7} {'cpc':>3} {'targets':>8} {'nngb':>6} "
          f"{'pairs':>10} {'cand':>11} {'ratio':>5} {'median s':>9} {'pairs/s':>9} {'cand/s':>9} "
          f"{'wall p/s':>9}")
 
 
 def _row(r: dict) -> str:
-    return (f"{r['dim']:>3} {r['kernel']:<8} {r['loop']:<7} {r['cells_per_cutoff']:>3} "
+    return (f"{r['dim']:>3} {r['kernel']:<11} {r['loop']:<7} {r['cells_per_cutoff']:>3} "
             f"{r['n_targets']:>8} {r['mean_neighbours']:>6.1f} {r['pairs']:>10} "
             f"{r['candidates']:>11} {r['pair_fraction']:>5.3f} {r['median_s']:>9.4f} "
             f"{r['pairs_per_s']:>9.3g} {r['candidates_per_s']:>9.3g} {r['pairs_per_wall_s']:>9.3g}")
@@ -262,7 +263,8 @@ def format_table(records: list[dict], machine: dict, settings: dict) -> str:
         f"command : {settings['command']}",
         f"cases   : jittered unit lattice (jitter {JITTER}), fixed h for "
         f"{', '.join(f'{d}D {n}' for d, n in NEIGHBOURS.items())} neighbours inside "
-        f"the support; Gaussian and GASPHER l = {CUTOFF:g}, cubic support 2h; force loop "
+        f"the support; Gaussian and GASPHER l = {CUTOFF:g}, cubic and Wendland support 2h, "
+        "quintic 3h; force loop "
         f"with Monaghan AV (alpha {ALPHA:g}, beta {BETA:g}).",
         "          pairs = (i, j != i) inside the support, cand = j examined, "
         "ratio = pairs / cand, nngb = pairs per target, cpc = cells_per_cutoff,",

@@ -1,4 +1,4 @@
-"""Command line: ``psph run | resume | compare | info | bench``.
+"""Command line: ``psph run | resume | compare | info | plot | report | bench [step]``.
 
 Errors the user can fix (a bad scene, a missing file, an unwritable output
 directory) print one line, ``psph: error: ...``, and exit with status 2.
@@ -123,10 +123,39 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--json", nargs="?", const="", metavar="PATH",
                     help="also write the numbers as JSON (default PATH: RUN_DIR/report.json)")
 
-    b = sub.add_parser("bench", help="pair-interaction throughput of the density and force loops")
+    b = sub.add_parser("bench", help="pair-interaction throughput of the density and force loops",
+                       description="Without a subcommand: the loop benchmark (docs/performance.md)."
+                       " psph bench step: the whole step on a jittered periodic lattice.")
     b.add_argument("--quick", action="store_true", help="small problem sizes")
     b.add_argument("--out", default="benchmarks/results", help="directory for the results")
+    bsub = b.add_subparsers(dest="bench_command")
+    bs = bsub.add_parser("step", help="particle updates per second of the whole step",
+                         description="Jittered periodic lattice of N particles, hydro with "
+                         "Monaghan AV: particle updates per second, pairs per second of the "
+                         "density and force passes, the share of the step outside them and "
+                         "peak memory per particle; JSON into --out.")
+    bs.add_argument("--dim", type=int, default=3, choices=(1, 2, 3), help="dimension (default 3)")
+    bs.add_argument("--n", type=_positive_int, required=True,
+                    help="particles, a perfect square / cube in 2D / 3D (e.g. 32768 = 32^3)")
+    bs.add_argument("--kernel", default="gasper", help="registry kernel (default gasper)")
+    bs.add_argument("--cutoff", type=_time, default=3.0, metavar="L",
+                    help="truncation l of the Gaussian and GASPHER kernels in h (default 3; "
+                    "the compact kernels keep their own support)")
+    bs.add_argument("--steps", type=_positive_int, default=10,
+                    help="steps timed after the warm-up step (default 10)")
+    bs.add_argument("--neighbours", type=_time, metavar="NB",
+                    help="mean neighbours inside the support, which sets h "
+                    "(default 10 / 40 / 100 in 1D / 2D / 3D)")
+    bs.add_argument("--out", dest="step_out", default=None, metavar="DIR",
+                    help="directory for the JSON (default: bench's --out, benchmarks/results)")
     return p
+
+
+def _positive_int(text: str) -> int:
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
 
 
 class _EarlyStop:
@@ -235,11 +264,26 @@ def _dispatch(args) -> int:
             path = args.json or os.path.join(args.run_dir, "report.json")
             print(f"json       {write_report_json(rep, path)}")
         return 0
+    if args.command == "bench" and args.bench_command == "step":
+        return _bench_step(args)
     if args.command == "bench":
         from psph.bench import run_loop_benchmark
         run_loop_benchmark(quick=args.quick, out_dir=args.out)
         return 0
     return 2
+
+
+def _bench_step(args) -> int:
+    from psph.bench_step import run_step_benchmark
+    from psph.kernels import KERNELS
+    from psph.scene import SceneError
+
+    if args.kernel not in KERNELS:
+        raise SceneError(f"--kernel {args.kernel!r}: accepted values are "
+                         + ", ".join(map(repr, KERNELS)))
+    run_step_benchmark(args.dim, args.n, args.kernel, args.cutoff, args.steps, args.neighbours,
+                       args.step_out or args.out)
+    return 0
 
 
 def _run(args) -> int:
