@@ -164,11 +164,12 @@ class BlockClock:
         return sim.store["tick_end"] == self.tick(sim)
 
     # -- inside a force evaluation ----------------------------------------
-    def activate(self, sim, srt, grid, n_owned, active, radius):
+    def activate(self, sim, srt, grid, where, active, radius):
         """Wake the owned neighbours of the particles that opened this substep too coarse;
         returns the active mask (owned rows) with them added."""
         s = sim.store
-        woken = self._lonely_with_company(s, srt, grid, n_owned, active, radius)
+        n_owned = s.n
+        woken = self._lonely_with_company(s, srt, grid, where, active, radius)
         lev = srt["time_level"]
         opened = np.flatnonzero(srt["tick_start"] == int(sim.counters["block_opened_at"]))
         idle = s["time_level"][~active]
@@ -192,15 +193,13 @@ class BlockClock:
         return active | woken
 
     @staticmethod
-    def _lonely_with_company(s, srt, grid, n_owned, active, radius) -> np.ndarray:
+    def _lonely_with_company(s, srt, grid, where, active, radius) -> np.ndarray:
         """Idle particles that had no neighbour at their last density (density 0) and
         have one now: their stale zero density must not enter anyone's sums."""
-        out = np.zeros(n_owned, dtype=bool)
+        out = np.zeros(s.n, dtype=bool)
         lonely = np.flatnonzero(~active & ~(s["density"] > 0.0))
         if lonely.size:
-            inv = np.empty_like(grid.order)
-            inv[grid.order] = np.arange(grid.order.size)
-            rows = inv[lonely]
+            rows = where[lonely]  # their sorted rows
             order = np.argsort(rows, kind="stable")
             n = neighbour_counts_of(rows[order], srt["position"], radius, grid.cell_coord,
                                     grid.cell_start, grid.dims, grid.offsets)

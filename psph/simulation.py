@@ -260,7 +260,7 @@ class Simulation:
         perm = np.argsort(where, kind="stable")
         if active is not None:
             # block steps: only the active particles (and those the limiter wakes)
-            active = self.block.activate(self, srt, grid, s.n, active, self.cutoff)
+            active = self.block.activate(self, srt, grid, where, active, self.cutoff)
             perm = perm[active[perm]]
         ctx = PassContext(k, where[perm], perm, grid.order, srt["position"], srt["velocity"],
                           srt["mass"], srt["smoothing_length"], grid.cell_coord,
@@ -322,13 +322,13 @@ class Simulation:
         """Block steps: ``dt_limit`` of these owned rows, the tightest of
         :meth:`timestep_limits` and dt_max, from their closed state (as :meth:`next_dt`)."""
         s = self.store
-        lim = self.timestep_limits()
+        lim = self.timestep_limits(rows)
         if "force" in lim:
-            lim["force"][s["fixed"]] = np.inf  # walls do not move (as in next_dt)
-        dt = np.full(s.n, self.physics.dt_max)
+            lim["force"][s["fixed"][rows]] = np.inf  # walls do not move (as in next_dt)
+        dt = np.full(len(lim["courant"]), self.physics.dt_max)
         for v in lim.values():
             dt = np.minimum(dt, v)
-        s["dt_limit"][rows] = dt[rows]
+        s["dt_limit"][rows] = dt
 
     def _block_limits(self, ctx, srt) -> None:
         """Block steps: the computed particles' neighbours' finest level (the limiter's
@@ -381,32 +381,33 @@ class Simulation:
                                   "(no sound speed and no force); set [time] dt_max")
         return dt
 
-    def timestep_limits(self) -> dict:
+    def timestep_limits(self, rows=None) -> dict:
         """Each owned particle's own limits (criterion -> array), from the last force evaluation.
 
-        What individual time steps would use: courant C h / v_sig, force
+        What individual time steps use: courant C h / v_sig, force
         C sqrt(h / |a|), energy C u / |du/dt|, orbital C sqrt(r^3 / M), viscous
-        (each when on).
+        (each when on).  ``rows``: only those owned rows (default all).
         """
         s = self.store
         ph = self.physics
-        h = s["smoothing_length"]
+        sel = slice(None) if rows is None else rows
+        h = s["smoothing_length"][sel]
+        vs = s["signal_speed"][sel]
         with np.errstate(divide="ignore", invalid="ignore"):
-            out = {"courant": np.where(s["signal_speed"] > 0,
-                                       ph.courant * h / s["signal_speed"], np.inf)}
-            amag = np.sqrt(np.sum(s["acceleration"] ** 2, axis=1))
+            out = {"courant": np.where(vs > 0, ph.courant * h / vs, np.inf)}
+            amag = np.sqrt(np.sum(s["acceleration"][sel] ** 2, axis=1))
             out["force"] = np.where(amag > 0, ph.force * np.sqrt(h / amag), np.inf)
             if ph.energy > 0:
-                rate = np.abs(s["du_dt"])
-                out["energy"] = np.where((rate > 0) & (s["internal_energy"] > 0),
-                                         ph.energy * s["internal_energy"] / rate, np.inf)
+                rate = np.abs(s["du_dt"][sel])
+                u = s["internal_energy"][sel]
+                out["energy"] = np.where((rate > 0) & (u > 0), ph.energy * u / rate, np.inf)
         gravity = self.term("gravity")
         if gravity is not None and gravity.orbital > 0:
-            out["orbital"] = gravity.particle_dt(s["position"])
+            out["orbital"] = gravity.particle_dt(s["position"][sel])
         visc = self.term("viscosity")
         if visc is not None and getattr(visc, "particle_dt", None) is not None \
                 and len(visc.particle_dt) == s.n:
-            out["viscous"] = visc.particle_dt.copy()
+            out["viscous"] = visc.particle_dt[sel].copy()
         return out
 
     def step(self, dt_limit: float | None = None) -> float:
