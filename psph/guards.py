@@ -63,6 +63,28 @@ def _fmt(v) -> str:
     return text if v.size == 1 else f"[{text}]"
 
 
+#: a run whose end is more steps of its first time step away than this is refused
+#: (a year at 30 000 steps/s; the time step of a real run grows by far less than
+#: the factor that would bring it back within reach)
+MAX_PROJECTED_STEPS = 1e12
+
+
+def unreachable_end(sim, t_end: float, steps) -> str:
+    """Why the run cannot reach ``t_end`` in any allocation (``end_time = 1e300``), or "".
+
+    Only when no ``--steps`` limit is given: a step-limited run may name any
+    end time.  ``sim.dt`` is global, so every rank returns the same text.
+    """
+    if steps is not None or not sim.dt > 0:
+        return ""
+    projected = (t_end - sim.time) / sim.dt
+    if projected <= MAX_PROJECTED_STEPS:
+        return ""
+    return (f"end time {t_end:.6g} is {projected:.3g} steps of the first time step "
+            f"{sim.dt:.3g} away (more than {MAX_PROJECTED_STEPS:.0e}): set [scene] end_time "
+            "to the time you mean, or stop by step count with --steps N")
+
+
 def failure_wait_seconds(last_step_seconds: float) -> float:
     """How long a rank that failed inside a step waits for the others (docs/stability.md).
 
@@ -139,3 +161,4 @@ class InjectedFailure:
                 a[0] = np.nan
             else:
                 a[0, 0] = np.nan
+

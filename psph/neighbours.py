@@ -21,6 +21,21 @@ import numpy as np
 from numba import njit
 
 
+#: more cells than this (and than 8 per particle) in one rank's block is refused:
+#: the cell index alone would take > 0.5 GB, and far beyond it int64 cell
+#: coordinates overflow (kernel.h = 1e-10 in a tube of length 100 asked for 1.8 TiB)
+MAX_CELLS = 2**26
+
+
+class GridTooLarge(ValueError):
+    """The cell grid of this cutoff over these positions would not fit in memory."""
+
+    def __init__(self, cells: float, extent: float, cutoff: float):
+        self.cells, self.extent, self.cutoff = cells, extent, cutoff
+        super().__init__(f"a cutoff of {cutoff:g} over particles spread across {extent:g} "
+                         f"needs {cells:.3g} grid cells (limit {MAX_CELLS})")
+
+
 @dataclass
 class CellGrid:
     """Particles sorted by (cell, id) and the start of each cell's run.
@@ -88,7 +103,12 @@ def build_cell_grid(position: np.ndarray, ids: np.ndarray, cutoff: float, dim: i
     n = position.shape[0]
     coord = np.zeros((n, 3), dtype=np.int64)
     if n:
-        coord[:, :dim] = np.floor(position[:, :dim] / cell_size).astype(np.int64)
+        cells = np.floor(position[:, :dim] / cell_size)
+        span = cells.max(axis=0) - cells.min(axis=0) + 1.0
+        if float(np.prod(span)) > max(MAX_CELLS, 8 * n):
+            extent = float(np.max(np.ptp(position[:, :dim], axis=0)))
+            raise GridTooLarge(float(np.prod(span)), extent, cutoff)
+        coord[:, :dim] = cells.astype(np.int64)
     lo = coord.min(axis=0) if n else np.zeros(3, np.int64)
     dims = (coord.max(axis=0) - lo + 1) if n else np.ones(3, np.int64)
     rel = coord - lo

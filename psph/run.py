@@ -30,13 +30,14 @@ from types import SimpleNamespace
 import numpy as np
 
 from psph.guards import (InjectedFailure, every_rank_arrives, failure_wait_seconds,
-                         non_finite_state)
+                         non_finite_state, unreachable_end)
 from psph.io.checkpoint import (CheckpointError, CheckpointWriter, StateCopy, list_checkpoints,
                                 newest_valid_checkpoint, read_checkpoint)
 from psph.io.output import SnapshotWriter
 from psph.io.progress import Progress
 from psph.io.statistics import StatisticsMonitor
 from psph.particles import ParticleStore
+from psph.scene import SceneError
 from psph.simulation import Simulation, SimulationError
 
 #: signals that ask for a checkpoint and a clean exit
@@ -152,6 +153,7 @@ def run_scene(scene, out_dir: str, steps: int | None = None, end_time: float | N
     _barrier(domain)
     t_end = scene.scene.end_time if end_time is None else float(end_time)
     sim = Simulation(scene, domain=domain)
+    _check_reachable(sim, t_end, steps)
     snaps = SnapshotWriter(out_dir, scene.scene.snapshot_interval, sim.time)
     stats = StatisticsMonitor(os.path.join(out_dir, "statistics.csv"),
                               scene.scene.statistics_every, rank)
@@ -235,6 +237,7 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
                      box=(ck.box_lo, ck.box_hi), wall_impulse=ck.wall_impulse, restored=True)
     sim.counters = dict(ck.counters)
     t_end = ck.end_time if end_time is None else float(end_time)
+    _check_reachable(sim, t_end, steps)
     snaps = SnapshotWriter(out_dir, scene.scene.snapshot_interval, sim.time)
     snaps.restore(ck.handlers.get("snapshots", {"index": 0, "next_time": sim.time}))
     if snaps.due(sim) and sim.time < t_end * (1 - 1e-12) and (steps is None or ck.step < steps):
@@ -270,6 +273,13 @@ def _mark_finished(out_dir, rank, sim):
     else:
         with open(p, "w") as f:
             f.write(f"step {sim.step_count} time {sim.time!r}\n")
+
+
+def _check_reachable(sim, t_end, steps):
+    """Refuse, before the first snapshot, a run whose end no allocation reaches (the same on every rank)."""
+    msg = unreachable_end(sim, t_end, steps)
+    if msg:
+        raise SceneError(f"{sim.scene.source}: {msg}")
 
 
 def _barrier(domain):

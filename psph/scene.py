@@ -169,6 +169,10 @@ SCHEMA = {
 
 SECTIONS = tuple(SCHEMA) + ("setup",)
 
+#: a scene whose snapshot_interval would write more snapshots than this is refused
+#: (1e5 files fill a directory listing and a quota long before the science needs them)
+MAX_SNAPSHOTS = 100_000
+
 
 
 
@@ -347,9 +351,29 @@ def _cross_checks(d: dict, source: str) -> None:
         raise SceneError(f"{source}: [kernel] self_term = 'volume' is the GASPHER density "
                          f"correction; kernel type {d['kernel']['type']!r} includes its self term "
                          "already (use 'auto')")
+    if d["kernel"]["self_term"] == "volume" and d["kernel"]["normalisation"] == "printed" \
+            and dim == 1:
+        # the volume self term adds erf(R/h) of a unit-weight kernel; the printed 1D
+        # kernel weighs 2, so the density would be neither the printed nor the unit one
+        raise SceneError(f"{source}: [kernel] self_term = 'volume' needs normalisation = "
+                         "'unit': the volume self term assumes a kernel of unit integral and "
+                         "the printed 1D GASPHER kernel integrates to 2")
+    sc = d["scene"]
+    if sc["snapshot_interval"] > 0 and sc["end_time"] / sc["snapshot_interval"] > MAX_SNAPSHOTS:
+        raise SceneError(f"{source}: [scene] snapshot_interval = {sc['snapshot_interval']!r} "
+                         f"with end_time = {sc['end_time']!r} would write "
+                         f"{sc['end_time'] / sc['snapshot_interval']:.3g} snapshots (more than "
+                         f"{MAX_SNAPSHOTS}): raise snapshot_interval to at least "
+                         f"{sc['end_time'] / MAX_SNAPSHOTS:.3g} (0: first and last only)")
     if d["kernel"]["type"] == "gasper" and d["kernel"]["self_term"] == "include" and dim > 1:
         raise SceneError(f"{source}: [kernel] self_term = 'include': the GASPHER kernel is "
                          "singular at r = 0 in 2D/3D; use 'auto' or 'exclude'")
+
+
+def kernel_radius(d: dict) -> float:
+    """The interaction radius of a scene dict's kernel: support h (2 h cubic, cutoff h else)."""
+    k = d["kernel"]
+    return KERNELS[k["type"]](d["scene"]["dimension"], k["cutoff"]).support * k["h"]
 
 
 def _disc_checks(d: dict, source: str) -> None:

@@ -23,7 +23,7 @@ import numpy as np
 
 from psph import integrate
 from psph.kernels import get_kernel
-from psph.neighbours import build_cell_grid
+from psph.neighbours import GridTooLarge, build_cell_grid
 from psph.particles import ParticleStore
 from psph.physics.density import density_sum, volume_self_term
 from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
@@ -216,8 +216,14 @@ class Simulation:
                  "smoothing_length": s["smoothing_length"], "ids": s["ids"]}
         ghosts = self.domain.ghost_import(owned, self.cutoff)
         ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned}
-        grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
-                               ph.cells_per_cutoff)
+        try:
+            grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
+                                   ph.cells_per_cutoff)
+        except GridTooLarge as exc:
+            spacing = exc.extent / max(s.n, 1) ** (1.0 / self.dim)
+            raise SimulationError(
+                f"kernel.h = {self.scene.kernel.h:g} is far below the mean particle spacing "
+                f"{spacing:.3g}: {exc}; set kernel.h to 1-2 particle spacings") from None
         srt = {key: np.ascontiguousarray(v[grid.order]) for key, v in ext.items()}
         inv = np.empty_like(grid.order)
         inv[grid.order] = np.arange(grid.order.size)

@@ -164,3 +164,73 @@ def test_impossible_run_limits_are_usage_errors(capsys, argv, fragment):
 def test_non_finite_numbers_are_refused(capsys, override, fragment):
     rc, lines = error_line(capsys, ["run", SOD, "--set", override])
     assert rc == 2 and fragment in lines[0]
+
+
+LATTICE = os.path.join(os.path.dirname(__file__), "scenes", "lattice2d.toml")
+
+
+@pytest.mark.parametrize("scene,overrides,fragment", [
+    # wrapping x would carry a wall particle onto the other wall
+    (SOD, ['boundaries.periodic=["x"]'],
+     "[setup] the tube is closed by walls at x_min and x_max: [boundaries] periodic = ['x'] "
+     "would wrap one wall onto the other; set periodic = []"),
+    # cubic support 2 h = 1.2 across a unit periodic box
+    (LATTICE, ["kernel.h=0.6"],
+     "[setup] length = 1.0: the kernel support 1.2 (kernel.h = 0.6) reaches across the whole "
+     "periodic box (axes ['x', 'y']); use kernel.h < 0.5 or a larger length"),
+    (LATTICE, ['setup.velocity=["a"]'],
+     "[setup] velocity = ['a']: must be a list of 1 to 3 finite numbers"),
+    (LATTICE, ["setup.velocity=[]"], "[setup] velocity = []: must be a list of 1 to 3"),
+    (SOD, ["scene.snapshot_interval=1e-300"],
+     "[scene] snapshot_interval = 1e-300 with end_time = 23.0 would write 2.3e+301 snapshots "
+     "(more than 100000): raise snapshot_interval to at least 0.00023"),
+    (SOD, ["kernel.self_term=volume", "kernel.normalisation=printed"],
+     "[kernel] self_term = 'volume' needs normalisation = 'unit'"),
+])
+def test_scene_combinations_that_cannot_work_are_refused_in_one_line(capsys, scene, overrides,
+                                                                     fragment):
+    # given a valid scene, when keys are set to a combination that cannot run
+    argv = ["run", scene, "--out", "/nonexistent/x"]
+    for o in overrides:
+        argv += ["--set", o]
+    rc, lines = error_line(capsys, argv)
+    # then one error line names the problem and the fix, and nothing is run
+    assert rc == 2 and len(lines) == 1, lines
+    assert fragment in lines[0]
+
+
+def test_limits_of_the_refusals_accept_what_works():
+    # a cutoff of 0.9 of the periodic box still gives the exact periodic sum (one-period
+    # images; measured equal to a brute-force sum over 5 images on 1 and 2 ranks), and
+    # 1e5 snapshots are allowed
+    assert load_scene(LATTICE, overrides=["kernel.h=0.45"]).kernel.h == 0.45
+    assert load_scene(SOD, overrides=["scene.snapshot_interval=0.00023"])
+    assert load_scene(SOD, overrides=["kernel.self_term=volume"]).kernel.self_term == "volume"
+    # the printed normalisation is 1D only: in 2D the volume self term is fine with it
+    assert load_scene(LATTICE, overrides=["kernel.type=gasper", "kernel.self_term=volume",
+                                          "kernel.normalisation=printed"])
+
+
+def test_an_end_time_no_allocation_reaches_is_refused_before_the_first_snapshot(tmp_path,
+                                                                               capsys):
+    out = tmp_path / "run"
+    rc, lines = error_line(capsys, ["run", SOD, "--preset", "quick", "--set",
+                                    "scene.end_time=1e300", "--out", str(out)])
+    assert rc == 2 and len(lines) == 1
+    assert lines[0].startswith("psph: error: ") and "end time 1e+300 is 3.67e+301 steps of the " \
+        "first time step 0.0273 away (more than 1e+12): set [scene] end_time to the time you " \
+        "mean, or stop by step count with --steps N" in lines[0]
+    assert not list(out.glob("snapshot_*.h5"))
+    # a step-limited run may name any end time
+    assert main(["run", SOD, "--preset", "quick", "--set", "scene.end_time=1e300",
+                 "--steps", "2", "--out", str(tmp_path / "steps"), "--quiet"]) == 0
+
+
+@pytest.mark.parametrize("h", ["1e-10", "1e-300"])
+def test_a_smoothing_length_far_below_the_spacing_is_one_line_not_an_allocation(capsys, tmp_path,
+                                                                                h):
+    rc, lines = error_line(capsys, ["run", SOD, "--preset", "quick", "--set", f"kernel.h={h}",
+                                    "--out", str(tmp_path / "run")])
+    assert rc == 2 and len(lines) == 1
+    assert f"kernel.h = {float(h):g} is far below the mean particle spacing 0.2" in lines[0]
+    assert lines[0].endswith("set kernel.h to 1-2 particle spacings")

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from psph.scene import NUMBER, Key, in_range, non_negative, positive
+import math
+
+from psph.scene import NUMBER, Key, in_range, kernel_radius, non_negative, positive
 
 SCHEMA = {
     "n_per_axis": Key(int, check=positive),
@@ -19,6 +21,25 @@ SCHEMA = {
     "seed": Key(int, 1, non_negative),
     "velocity": Key(list, [0.0, 0.0, 0.0], doc="uniform bulk velocity"),
 }
+
+
+def check(d: dict):
+    s = d["setup"]
+    v = s["velocity"]
+    if not 1 <= len(v) <= 3 or not all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                                       and math.isfinite(c) for c in v):
+        return (f"velocity = {v!r}: must be a list of 1 to 3 finite numbers, "
+                "e.g. velocity = [0.3, -0.2, 0.0]")
+    periodic = d["boundaries"]["periodic"]
+    radius = kernel_radius(d)
+    if periodic and radius >= s["length"]:
+        # the ghost exchange tries shifts of one period only; a particle would
+        # need its own image and images two periods away
+        return (f"length = {s['length']!r}: the kernel support {radius:g} (kernel.h = "
+                f"{d['kernel']['h']!r}) reaches across the whole periodic box "
+                f"(axes {periodic!r}); use kernel.h < "
+                f"{s['length'] * d['kernel']['h'] / radius:.4g} or a larger length")
+    return None
 
 
 def build(scene):

@@ -44,6 +44,12 @@ def check(d: dict):
     msg = check_interface(s)
     if msg:
         return msg
+    if d["boundaries"]["periodic"]:
+        # wrapping would carry a wall particle onto the other wall (and the end
+        # particles at x_min and x_max would coincide)
+        return (f"the tube is closed by walls at x_min and x_max: [boundaries] periodic = "
+                f"{d['boundaries']['periodic']!r} would wrap one wall onto the other; "
+                "set periodic = [] (for a periodic box use kind = 'lattice')")
     if s["n_particles"] < 2 * s["n_fixed"] + 4:
         return f"n_particles = {s['n_particles']} leaves fewer than 4 moving particles"
     return None
