@@ -162,3 +162,69 @@ class InjectedFailure:
             else:
                 a[0, 0] = np.nan
 
+
+#: what to change when a criterion's time step collapses (``[time] dt_min``)
+COLLAPSE_FIX = {
+    "courant": "a signal speed this high is a shock or a pair of particles approaching at "
+               "speed: check the initial conditions (a pressure or velocity jump beyond the "
+               "resolution), raise kernel.h or artificial viscosity alpha",
+    "force": "an acceleration this large is a close pair or a steep pressure gradient: "
+             "raise kernel.h, turn on physics.merging, or check the initial conditions",
+    "energy": "internal energy changes on this time scale: check the initial conditions, "
+              "or set [time] energy = 0 (the limit is optional)",
+    "viscous": "dt <= viscous h^2 / nu: lower the viscosity (physics.nu, alpha_ss) or raise "
+               "kernel.h",
+    "orbital": "a particle this close to a mass: raise [boundaries] accretion_radius",
+}
+
+
+def timestep_collapse(sim, dt: float) -> str:
+    """The diagnostic of a time step below ``[time] dt_min``: which particle, where, which criterion.
+
+    Called by every rank after the global time-step minimum (the same ``dt``
+    everywhere), so the ranks may gather the limiting particle's description
+    and all raise the same message.
+    """
+    s = sim.store
+    best = (math.inf, "", -1, [], "")
+    if s.n:
+        limits = sim.timestep_limits()
+        if "force" in limits:  # fixed (wall) particles do not limit the step by force
+            limits["force"] = np.where(s["fixed"], np.inf, limits["force"])
+        for name, values in limits.items():
+            if values.size == 0:
+                continue
+            i = int(np.argmin(values))
+            if values[i] < best[0]:
+                best = (float(values[i]), name, int(s["ids"][i]),
+                        [float(x) for x in s["position"][i, : sim.dim]], _particle_detail(
+                            sim, name, i))
+    comm = getattr(sim.domain, "comm", None)
+    if comm is not None and comm.Get_size() > 1:
+        found = comm.allgather(best + (comm.Get_rank(),))
+        best = min(found, key=lambda b: (b[0], b[5]))
+        rank = best[5]
+    else:
+        rank = 0
+    value, name, pid, pos, detail = best[:5]
+    head = (f"time step {dt:.3g} below [time] dt_min = {sim.physics.dt_min:g} after step "
+            f"{sim.step_count} (t = {sim.time:.6g})")
+    if not name:
+        return f"{head}: no particle limit explains it; check [time] dt_max"
+    where = f" on rank {rank}" if rank else ""
+    return (f"{head}: the {name} limit of particle id {pid} at {_fmt(np.array(pos))}{where} "
+            f"({detail}) gives {value:.3g}; {COLLAPSE_FIX.get(name, 'check the scene')}, or "
+            "lower [time] dt_min")
+
+
+def _particle_detail(sim, criterion: str, i: int) -> str:
+    """The quantities behind one particle's limit, for the collapse diagnostic."""
+    s = sim.store
+    h = f"h = {s['smoothing_length'][i]:.3g}"
+    if criterion == "courant":
+        return f"{h}, signal speed {s['signal_speed'][i]:.3g}"
+    if criterion == "force":
+        return f"{h}, |a| = {float(np.linalg.norm(s['acceleration'][i])):.3g}"
+    if criterion == "energy":
+        return f"u = {s['internal_energy'][i]:.3g}, du/dt = {s['du_dt'][i]:.3g}"
+    return h

@@ -79,6 +79,11 @@ SCHEMA = {
                          doc="summation density self term; auto: excluded for GASPHER only; "
                              "volume: GASPHER's self-consistent self term"),
         "cells_per_cutoff": Key(int, 1, in_range(1, 4), doc="neighbour-grid cells per cutoff"),
+        "min_neighbours": Key(int, 1, non_negative,
+                              doc="a particle with fewer neighbours inside its kernel support "
+                                  "(itself not counted) stops the run; with physics."
+                                  "isolated_particles = 'ballistic' one with none is exempt; "
+                                  "0: off"),
     },
     "eos": {
         "type": Key(str, "ideal", choices=("ideal", "isothermal")),
@@ -147,6 +152,9 @@ SCHEMA = {
                            "0: off"),
         "energy": Key(NUMBER, 0.0, in_range(0.0, 1.0),
                       doc="internal-energy limit dt <= energy u / |du/dt|; 0: off"),
+        "dt_min": Key(NUMBER, 0.0, non_negative,
+                      doc="a time step below this stops the run, naming the particle and "
+                          "the criterion that set it, after a checkpoint; 0: off"),
     },
     "boundaries": {
         "periodic": Key(list, [], doc='periodic axes, e.g. ["x", "y"]'),

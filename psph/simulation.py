@@ -32,6 +32,10 @@ from psph.physics.terms import PASSES, build_terms
 from psph.setups import build_initial_conditions
 
 
+def _fmt(v) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in np.atleast_1d(v)) + "]"
+
+
 class SimulationError(RuntimeError):
     """The run cannot continue (e.g. a negative internal energy); the message says why."""
 
@@ -56,6 +60,8 @@ class Physics:
     cells_per_cutoff: int
     volume_self_term: bool = False
     isolated_ballistic: bool = False
+    min_neighbours: int = 1
+    dt_min: float = 0.0
 
     @classmethod
     def from_scene(cls, scene):
@@ -79,6 +85,8 @@ class Physics:
             cells_per_cutoff=k.cells_per_cutoff,
             volume_self_term=k.self_term == "volume",
             isolated_ballistic=scene.physics.isolated_particles == "ballistic",
+            min_neighbours=k.min_neighbours,
+            dt_min=scene.time.dt_min,
         )
 
 
@@ -275,16 +283,40 @@ class Simulation:
         s["signal_speed"][perm] = vsig
 
     def _check_isolated(self) -> None:
-        """A particle with no neighbour: an error, unless the scene lets it fly ballistically."""
+        """A particle with no neighbour, or fewer than ``[kernel] min_neighbours``: an error.
+
+        With ``physics.isolated_particles = "ballistic"`` a particle with no
+        neighbour at all is let fly; one with some, but too few, still stops
+        the run (its density and forces are a handful of noisy pairs).
+        """
         s = self.store
+        ph = self.physics
         bad = ~(s["density"] > 0.0)
-        if bad.any() and not self.physics.isolated_ballistic:
+        if bad.any() and not ph.isolated_ballistic:
             i = int(np.flatnonzero(bad)[0])
             raise SimulationError(
                 f"particle id {s['ids'][i]} at {s['position'][i, :self.dim]} has no neighbour "
                 f"within the cutoff {self.cutoff:g} (density {s['density'][i]:g}); "
                 "increase kernel.h or kernel.cutoff, or set physics.isolated_particles = "
                 "'ballistic' for free-edge flows")
+        if ph.min_neighbours <= 0:
+            return
+        few = s["neighbours"] < ph.min_neighbours
+        if ph.isolated_ballistic:
+            few &= s["neighbours"] > 0
+        if few.any():
+            i = int(np.flatnonzero(few)[0])
+            rank = getattr(self.domain, "rank", 0)
+            raise SimulationError(
+                f"particle id {s['ids'][i]} at {_fmt(s['position'][i, :self.dim])}"
+                + (f" on rank {rank}" if rank else "")
+                + f" has {int(s['neighbours'][i])} neighbour(s) within the kernel support "
+                f"{self.cutoff:g} at t = {self.time:.6g}, fewer than [kernel] min_neighbours = "
+                f"{ph.min_neighbours} ({int(np.count_nonzero(few))} such particle(s)): raise "
+                f"kernel.h (now {self.scene.kernel.h:g}) or kernel.cutoff, or lower "
+                "kernel.min_neighbours"
+                + ("" if ph.isolated_ballistic else
+                   "; for free-edge flows set physics.isolated_particles = 'ballistic'"))
 
     def next_dt(self) -> float:
         """Global time step: min(C_cour h / v_sig, C_force sqrt(h / |a|), C_u u / |du/dt|,
@@ -313,6 +345,9 @@ class Simulation:
         if not math.isfinite(dt) or dt <= 0:
             raise SimulationError(f"time step {dt} at t = {self.time}: nothing limits it "
                                   "(no sound speed and no force); set [time] dt_max")
+        if dt < ph.dt_min:
+            from psph.guards import timestep_collapse
+            raise SimulationError(timestep_collapse(self, dt))
         return dt
 
     def timestep_limits(self) -> dict:

@@ -142,3 +142,23 @@ def test_every_rank_failing_in_one_step_checkpoints_and_resumes_bitwise(scene_fi
     oa, ob = np.argsort(a.arrays["ids"]), np.argsort(b.arrays["ids"])
     for k in a.arrays:
         assert a.arrays[k][oa].tobytes() == b.arrays[k][ob].tobytes(), k
+
+
+def test_time_step_collapse_on_two_ranks_checkpoints_and_names_the_particle(scene_file,
+                                                                             tmp_path):
+    # given the jittered lattice, whose time step shrinks as it settles, and dt_min = 0.0069
+    run = str(tmp_path / "run")
+    rc, err, seconds = psph(2, "run", scene_file, "--out", run, "--steps", "20", "--quiet",
+                            "--set", "time.dt_min=0.0069", "--set", "scene.snapshot_interval=0")
+    assert rc != 0 and seconds < DEADLINE_S
+    # then both ranks stop in the same step (the step is global), checkpoint the state it
+    # started from together, and rank 0 alone names the particle, its rank and the criterion
+    lines = errors(err)
+    assert len(lines) == 1, err
+    m = re.match(r"psph: error: time step \S+ below \[time\] dt_min = 0.0069 after step (\d+) "
+                 r"\(t = \S+\): the courant limit of particle id \d+ at \[\S+, \S+\]( on rank 1)? "
+                 r"\(h = 0.08, signal speed \S+\) gives \S+; .* the last good state \(step (\d+), "
+                 r"t = \S+\) is in (\S+): fix the cause", lines[0])
+    assert m, lines[0]
+    assert int(m.group(3)) == int(m.group(1)) - 1
+    verify_checkpoint(m.group(4))
