@@ -126,7 +126,10 @@ class RiemannSolution:
             q = math.sqrt(a / (p + b))
             return (p - p_k) * q, q * (1.0 - 0.5 * (p - p_k) / (b + p))
         r = p / p_k
-        f = 2.0 * c_k / (g - 1.0) * (r ** ((g - 1.0) / (2.0 * g)) - 1.0)
+        # r^z - 1 by expm1: as gamma -> 1 the prefactor 2 c / (gamma - 1) grows like
+        # 1/(gamma - 1) and r^z - 1 cancels (gamma = 1.001: f noisy at 1e-13 relative,
+        # so Newton never met _P_TOL)
+        f = 2.0 * c_k / (g - 1.0) * math.expm1((g - 1.0) / (2.0 * g) * math.log(r))
         df = r ** (-(g + 1.0) / (2.0 * g)) / (rho_k * c_k)
         return f, df
 
