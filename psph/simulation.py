@@ -36,6 +36,12 @@ def _fmt(v) -> str:
     return "[" + ", ".join(f"{x:.6g}" for x in np.atleast_1d(v)) + "]"
 
 
+#: the largest share of a particle's initial density its self term m W(0) may have
+#: (:meth:`Simulation._check_sampling`): the paper's cubic tube at h = dx has 0.67,
+#: the Gaussian at h = 0.5 dx, which runs to a wrong answer, 0.96
+SELF_SHARE_MAX = 0.9
+
+
 class SimulationError(RuntimeError):
     """The run cannot continue (e.g. a negative internal energy); the message says why."""
 
@@ -190,6 +196,7 @@ class Simulation:
                 float(store["ids"].max()) if store.n else -1.0)) + 1
             self.apply_boundaries(0.0)
             self.compute_forces()
+            self._check_sampling()
         self.dt = float(dt) if dt is not None else self.next_dt()
 
     def term(self, name: str):
@@ -317,6 +324,34 @@ class Simulation:
                 "kernel.min_neighbours"
                 + ("" if ph.isolated_ballistic else
                    "; for free-edge flows set physics.isolated_particles = 'ballistic'"))
+
+    def _check_sampling(self) -> None:
+        """The initial layout: a kernel whose density is almost all its own self term is refused.
+
+        A kernel much narrower than the spacing (Gaussian at h = 0.5 dx) keeps
+        neighbours inside its support that weigh nothing: rho_i is 96-98 % m_i W(0),
+        the pressure gradient vanishes and a Sod shock never leaves the
+        diaphragm (L1 0.35; docs/stability.md).  The paper's cubic layout
+        (h = dx) has 67 %; the check runs once, on the initial conditions, since
+        a free-edge flow may thin out later on purpose.
+        """
+        s = self.store
+        k = self.physics.kernel
+        if not k.self_term or s.n == 0 or self.physics.min_neighbours <= 0:
+            return
+        h = s["smoothing_length"]
+        w0 = float(k.w(np.zeros(1), 1.0)[0]) / h**self.dim
+        with np.errstate(divide="ignore", invalid="ignore"):
+            share = s["mass"] * w0 / s["density"]
+        bad = share > SELF_SHARE_MAX
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise SimulationError(
+                f"particle id {s['ids'][i]} at {_fmt(s['position'][i, :self.dim])} takes "
+                f"{share[i]:.0%} of its density from its own self term (more than "
+                f"{SELF_SHARE_MAX:.0%}; {int(np.count_nonzero(bad))} such particle(s)): kernel "
+                f"{k.name} with h = {h[i]:g} does not sample its neighbours; raise kernel.h "
+                "to at least the particle spacing")
 
     def next_dt(self) -> float:
         """Global time step: min(C_cour h / v_sig, C_force sqrt(h / |a|), C_u u / |du/dt|,

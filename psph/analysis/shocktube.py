@@ -97,14 +97,15 @@ def check_shock_tube(snap: Snapshot) -> dict:
 def exact_for_snapshot(snap: Snapshot) -> RiemannSolution:
     """The exact solution for the scene of a shock-tube snapshot.
 
-    Both sides start at rest; p = (gamma - 1) rho u from the scene's
-    setup.rho_left/right and setup.u_left/right, x0 = setup.x_interface.
+    p = (gamma - 1) rho u from the scene's setup.rho_left/right and
+    setup.u_left/right, velocities setup.v_left/right (default 0: at rest),
+    x0 = setup.x_interface.
     """
     scene = check_shock_tube(snap)
     s, gamma = scene["setup"], float(scene["eos"]["gamma"])
     return RiemannSolution(
-        s["rho_left"], 0.0, (gamma - 1.0) * s["rho_left"] * s["u_left"],
-        s["rho_right"], 0.0, (gamma - 1.0) * s["rho_right"] * s["u_right"],
+        s["rho_left"], s.get("v_left", 0.0), (gamma - 1.0) * s["rho_left"] * s["u_left"],
+        s["rho_right"], s.get("v_right", 0.0), (gamma - 1.0) * s["rho_right"] * s["u_right"],
         gamma, x0=s["x_interface"])
 
 

@@ -1,12 +1,16 @@
-"""1D shock tube (paper section B1/B2): two gas states at rest, walls of fixed particles.
+"""1D shock tube (paper section B1/B2): two gas states, walls of fixed particles.
 
 Particles are equally spaced on [x_min, x_max]; the density jump is carried by
 the masses (m = rho dx on each side), as in the paper.  The first and last
 ``n_fixed`` particles are walls: they keep their positions and velocities.
+The gas is at rest unless ``v_left`` / ``v_right`` set it moving (colliding
+streams); the walls stay at rest.
 """
 from __future__ import annotations
 
 import numpy as np
+
+import math
 
 from psph.scene import NUMBER, Key, non_negative, positive
 
@@ -25,6 +29,8 @@ SCHEMA = {
     "x_interface": Key(NUMBER, 50.0),
     **STATE_KEYS,
     "n_fixed": Key(int, 5, non_negative, doc="fixed wall particles at each end"),
+    "v_left": Key(NUMBER, 0.0, doc="velocity of the left gas (colliding streams: v_left > 0)"),
+    "v_right": Key(NUMBER, 0.0, doc="velocity of the right gas"),
 }
 
 
@@ -52,6 +58,15 @@ def check(d: dict):
                 "set periodic = [] (for a periodic box use kind = 'lattice')")
     if s["n_particles"] < 2 * s["n_fixed"] + 4:
         return f"n_particles = {s['n_particles']} leaves fewer than 4 moving particles"
+    dx = (s["x_max"] - s["x_min"]) / (s["n_particles"] - 1)
+    h = d["kernel"]["h"]
+    if s["n_fixed"] and s["n_fixed"] * dx < 2.0 * h * (1 - 1e-9):
+        # gas pushed against a wall thinner than 2 h leaks through it (measured, 501
+        # particles: a particle behind the wall at 1.25 h thick with the Gaussian, at
+        # 1 h with the cubic spline; no leak at 2 h with either)
+        return (f"n_fixed = {s['n_fixed']} makes walls {s['n_fixed'] * dx:g} thick, less than "
+                f"2 h = {2.0 * h:g}: gas leaks through them; set n_fixed >= "
+                f"{math.ceil(2.0 * h / dx * (1 - 1e-9))} or lower kernel.h")
     return None
 
 
@@ -73,9 +88,13 @@ def build(scene):
     if s.n_fixed:
         fixed[: s.n_fixed] = True
         fixed[-s.n_fixed:] = True
+    vel = np.zeros((n, 3))
+    if s.v_left or s.v_right:
+        vel[:, 0] = np.where(left, s.v_left, s.v_right)
+        vel[fixed] = 0.0
     arrays = {
         "position": pos,
-        "velocity": np.zeros((n, 3)),
+        "velocity": vel,
         "mass": np.where(left, s.rho_left, s.rho_right) * dx,
         "internal_energy": np.where(left, s.u_left, s.u_right).astype(np.float64),
         "smoothing_length": np.full(n, scene.kernel.h),
