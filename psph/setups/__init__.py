@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from psph.setups import empty, lattice, ring, shock_tube, shock_tube_3d
+from psph.setups import empty, lattice, point_explosion, ring, shock_tube, shock_tube_3d
 
 SETUPS = {
     "shock_tube": shock_tube,
@@ -19,6 +19,7 @@ SETUPS = {
     "shock_tube_3d": shock_tube_3d,
     "ring": ring,
     "empty": empty,
+    "point_explosion": point_explosion,
 }
 
 
