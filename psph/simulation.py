@@ -332,12 +332,14 @@ class Simulation:
         neighbours inside its support that weigh nothing: rho_i is 96-98 % m_i W(0),
         the pressure gradient vanishes and a Sod shock never leaves the
         diaphragm (L1 0.35; docs/stability.md).  The paper's cubic layout
-        (h = dx) has 67 %; the check runs once, on the initial conditions, since
-        a free-edge flow may thin out later on purpose.
+        (h = dx) has 67 %.  The check runs once, on the initial conditions, and
+        not in free-edge scenes (``isolated_particles = "ballistic"``), whose
+        sparse particles are part of the flow (a disc's stream, a cloud).
         """
         s = self.store
         k = self.physics.kernel
-        if not k.self_term or s.n == 0 or self.physics.min_neighbours <= 0:
+        ph = self.physics
+        if not k.self_term or s.n == 0 or ph.min_neighbours <= 0 or ph.isolated_ballistic:
             return
         h = s["smoothing_length"]
         w0 = float(k.w(np.zeros(1), 1.0)[0]) / h**self.dim
