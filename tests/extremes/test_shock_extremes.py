@@ -140,7 +140,7 @@ H_RANGE = {
           "gaussian": "of its density from its own self term"},
     1: {"cubic": 0.112, "gaussian": 0.0669},
     2: {"cubic": 0.0178, "gaussian": 0.0076},
-    4: {"cubic": 0.0153, "gaussian": 0.0153},  # n_fixed = 8
+    4: {"cubic": 0.0141, "gaussian": 0.0153},  # n_fixed = 8
     8: {"cubic": 0.0265, "gaussian": 0.0288},  # n_fixed = 16
 }
 

@@ -25,12 +25,17 @@ JOBS = os.path.join(os.path.dirname(__file__), "..", "..", "jobs")
 SOD = os.path.join(JOBS, "sod_a.toml")
 
 
+@pytest.mark.parametrize("kernel", ["cubic", "gaussian", "gasper"])
 @pytest.mark.parametrize("scene,preset", [("sod_a", None), ("sod_b", None), ("blast", None),
-                                          ("sod_a", "resolved"), ("sod_3d", None)])
-def test_the_default_minimum_trips_no_shipped_tube(scene, preset):
-    # given a shipped scene, when its first density pass runs, then nobody has too few
-    # neighbours (the quietest particle is a wall end with a one-sided support)
-    sim = Simulation(load_scene(os.path.join(JOBS, f"{scene}.toml"), preset=preset))
+                                          ("sod_a", "resolved"), ("sod_3d", None),
+                                          ("sedov", None)])
+def test_the_default_minimum_trips_no_shipped_scene(scene, preset, kernel):
+    # given a shipped scene with any kernel, when its first density pass runs, then nobody
+    # has too few neighbours: the quietest particle, a wall end of the cubic tube at
+    # h = dx, has exactly 1 (the neighbour at 2 dx sits on the support's edge), so 1 is
+    # the largest default that trips none
+    sim = Simulation(load_scene(os.path.join(JOBS, f"{scene}.toml"), preset=preset,
+                                overrides=[f"kernel.type={kernel}"]))
     assert sim.physics.min_neighbours == 1
     assert sim.store["neighbours"].min() >= 1
 
