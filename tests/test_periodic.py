@@ -66,3 +66,22 @@ def test_jittered_periodic_gas_conserves_momentum_and_energy():
     err_half = abs(t1b["total"] - t0b["total"]) / t0b["total"]
     assert err_half < 1e-4
     assert err_half < 0.5 * err
+
+
+@pytest.mark.parametrize("reach", (0.4, 0.6, 0.9))
+def test_a_support_up_to_the_period_gives_the_exact_periodic_sum(reach):
+    # given a jittered 1D periodic lattice of 10 particles whose cubic support 2 h is
+    # `reach` of the period (beyond 0.5 a pair meets through two images)
+    h = reach / 2.0
+    sim = Simulation(resolve({
+        "scene": {"name": "b", "dimension": 1, "end_time": 1.0},
+        "kernel": {"type": "cubic", "h": h},
+        "boundaries": {"periodic": ["x"]},
+        "setup": {"kind": "lattice", "n_per_axis": 10, "jitter": 0.4}}))
+    x, m = sim.store["position"][:, 0], sim.store["mass"]
+    k = sim.physics.kernel
+    # then the density is the brute-force sum over the images two periods either way
+    # (the scene refuses a support of a whole period or more: psph.setups.lattice.check)
+    r = np.abs(x[:, None, None] - x[None, :, None] - np.arange(-2, 3)[None, None, :])
+    brute = (m[None, :, None] * k.w(r.ravel(), h).reshape(r.shape)).sum(axis=(1, 2))
+    assert np.allclose(sim.store["density"], brute, rtol=1e-13, atol=0)
