@@ -160,3 +160,21 @@ def test_collective_and_fallback_writers_give_identical_datasets(tmp_path_factor
         for key in ser.fields:
             assert np.array_equal(par[key], ser[key]), key
     comm.Barrier()
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("h", [0.2, 0.3])
+def test_a_support_beyond_half_the_periodic_box_matches_serial(h):
+    # a Gaussian support 3 h of 0.6 and 0.9 of the period: pairs meet through two
+    # images, and the ranks' one-period ghost shifts still give the serial sum
+    from psph.decomposition.domain import MPIDomain
+    from psph.scene import resolve
+
+    box = resolve({"scene": {"name": "box", "dimension": 2, "end_time": 1.0},
+                   "kernel": {"type": "gaussian", "h": h, "cutoff": 3.0},
+                   "boundaries": {"periodic": ["x", "y"]},
+                   "setup": {"kind": "lattice", "n_per_axis": 12, "jitter": 0.3,
+                             "velocity": [0.3, 0.1, 0.0]}})
+    ref = run(box, 3)
+    sim = run(box, 3, MPIDomain.for_scene(box, world()))
+    assert_matches_serial(sim, ref)
