@@ -265,6 +265,11 @@ def substep(sim, dt_limit=None) -> float:
     opening = s["tick_end"] == T
     rows = np.flatnonzero(opening)
     lev = levels_for(dtl[rows], float(c["block_delta"]), MAX_LEVELS)
+    if sim.physics.dt_min > 0:
+        low = dom.min(float(dtl[rows].min()) if rows.size else math.inf)
+        if low < sim.physics.dt_min:
+            from psph.guards import timestep_collapse
+            raise SimulationError(timestep_collapse(sim, low))
     if rows.size and lev.max() > MAX_LEVELS:
         raise _level_error(sim, rows, dtl, math.ldexp(float(c["block_delta"]), -MAX_LEVELS))
     need = int(dom.max(float(lev.max()) if rows.size else 0.0))

@@ -24,13 +24,23 @@ import numpy as np
 from psph import integrate
 from psph.blocksteps import FIELDS as BLOCK_FIELDS, BlockClock
 from psph.kernels import get_kernel
-from psph.neighbours import build_cell_grid
+from psph.neighbours import GridTooLarge, build_cell_grid
 from psph.particles import ParticleStore
 from psph.physics.density import density_sum, volume_self_term
 from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
 from psph.physics.hydro import AV_FORMS, hydro_forces
 from psph.physics.terms import PASSES, build_terms
 from psph.setups import build_initial_conditions
+
+
+def _fmt(v) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in np.atleast_1d(v)) + "]"
+
+
+#: the largest share of a particle's initial density its self term m W(0) may have
+#: (:meth:`Simulation._check_sampling`): the paper's cubic tube at h = dx has 0.67,
+#: the Gaussian at h = 0.5 dx, which runs to a wrong answer, 0.96
+SELF_SHARE_MAX = 0.9
 
 
 class SimulationError(RuntimeError):
@@ -57,6 +67,8 @@ class Physics:
     cells_per_cutoff: int
     volume_self_term: bool = False
     isolated_ballistic: bool = False
+    min_neighbours: int = 1
+    dt_min: float = 0.0
 
     @classmethod
     def from_scene(cls, scene):
@@ -80,6 +92,8 @@ class Physics:
             cells_per_cutoff=k.cells_per_cutoff,
             volume_self_term=k.self_term == "volume",
             isolated_ballistic=scene.physics.isolated_particles == "ballistic",
+            min_neighbours=k.min_neighbours,
+            dt_min=scene.time.dt_min,
         )
 
 
@@ -190,6 +204,7 @@ class Simulation:
                 float(store["ids"].max()) if store.n else -1.0)) + 1
             self.apply_boundaries(0.0)
             self.compute_forces()
+            self._check_sampling()
             if self.block is not None:
                 self.block_dt_limits(slice(None))
         self.dt = float(dt) if dt is not None else self.next_dt()
@@ -251,8 +266,14 @@ class Simulation:
             owned["tick_start"] = s["tick_start"]
         ghosts = self.domain.ghost_import(owned, self.cutoff)
         ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned}
-        grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
-                               ph.cells_per_cutoff)
+        try:
+            grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
+                                   ph.cells_per_cutoff)
+        except GridTooLarge as exc:
+            spacing = exc.extent / max(s.n, 1) ** (1.0 / self.dim)
+            raise SimulationError(
+                f"kernel.h = {self.scene.kernel.h:g} is far below the mean particle spacing "
+                f"{spacing:.3g}: {exc}; set kernel.h to 1-2 particle spacings") from None
         srt = {key: np.ascontiguousarray(v[grid.order]) for key, v in ext.items()}
         inv = np.empty_like(grid.order)
         inv[grid.order] = np.arange(grid.order.size)
@@ -341,16 +362,70 @@ class Simulation:
             ctx.cell_start, ctx.dims, ctx.offsets)
 
     def _check_isolated(self) -> None:
-        """A particle with no neighbour: an error, unless the scene lets it fly ballistically."""
+        """A particle with no neighbour, or fewer than ``[kernel] min_neighbours``: an error.
+
+        With ``physics.isolated_particles = "ballistic"`` a particle with no
+        neighbour at all is let fly; one with some, but too few, still stops
+        the run (its density and forces are a handful of noisy pairs).
+        """
         s = self.store
+        ph = self.physics
         bad = ~(s["density"] > 0.0)
-        if bad.any() and not self.physics.isolated_ballistic:
+        if bad.any() and not ph.isolated_ballistic:
             i = int(np.flatnonzero(bad)[0])
             raise SimulationError(
                 f"particle id {s['ids'][i]} at {s['position'][i, :self.dim]} has no neighbour "
                 f"within the cutoff {self.cutoff:g} (density {s['density'][i]:g}); "
                 "increase kernel.h or kernel.cutoff, or set physics.isolated_particles = "
                 "'ballistic' for free-edge flows")
+        if ph.min_neighbours <= 0:
+            return
+        few = s["neighbours"] < ph.min_neighbours
+        if ph.isolated_ballistic:
+            few &= s["neighbours"] > 0
+        if few.any():
+            i = int(np.flatnonzero(few)[0])
+            rank = getattr(self.domain, "rank", 0)
+            raise SimulationError(
+                f"particle id {s['ids'][i]} at {_fmt(s['position'][i, :self.dim])}"
+                + (f" on rank {rank}" if rank else "")
+                + f" has {int(s['neighbours'][i])} neighbour(s) within the kernel support "
+                f"{self.cutoff:g} at t = {self.time:.6g}, fewer than [kernel] min_neighbours = "
+                f"{ph.min_neighbours} ({int(np.count_nonzero(few))} such particle(s)): raise "
+                f"kernel.h (now {self.scene.kernel.h:g}) or kernel.cutoff, or lower "
+                "kernel.min_neighbours"
+                + ("" if ph.isolated_ballistic else
+                   "; for free-edge flows set physics.isolated_particles = 'ballistic'"))
+
+    def _check_sampling(self) -> None:
+        """The initial layout: a kernel whose density is almost all its own self term is refused.
+
+        A kernel much narrower than the spacing (Gaussian at h = 0.5 dx) keeps
+        neighbours inside its support that weigh nothing: rho_i is 96-98 % m_i W(0),
+        the pressure gradient vanishes and a Sod shock never leaves the
+        diaphragm (L1 0.35; docs/stability.md).  The paper's cubic layout
+        (h = dx) has 67 %.  The check runs once, on the initial conditions, and
+        not in free-edge scenes (``isolated_particles = "ballistic"``), whose
+        sparse particles are part of the flow (a disc's stream, a cloud).
+        """
+        s = self.store
+        k = self.physics.kernel
+        ph = self.physics
+        if not k.self_term or s.n == 0 or ph.min_neighbours <= 0 or ph.isolated_ballistic:
+            return
+        h = s["smoothing_length"]
+        w0 = float(k.w(np.zeros(1), 1.0)[0]) / h**self.dim
+        with np.errstate(divide="ignore", invalid="ignore"):
+            share = s["mass"] * w0 / s["density"]
+        bad = share > SELF_SHARE_MAX
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise SimulationError(
+                f"particle id {s['ids'][i]} at {_fmt(s['position'][i, :self.dim])} takes "
+                f"{share[i]:.0%} of its density from its own self term (more than "
+                f"{SELF_SHARE_MAX:.0%}; {int(np.count_nonzero(bad))} such particle(s)): kernel "
+                f"{k.name} with h = {h[i]:g} does not sample its neighbours; raise kernel.h "
+                "to at least the particle spacing")
 
     def next_dt(self) -> float:
         """Global time step: min(C_cour h / v_sig, C_force sqrt(h / |a|), C_u u / |du/dt|,
@@ -379,6 +454,9 @@ class Simulation:
         if not math.isfinite(dt) or dt <= 0:
             raise SimulationError(f"time step {dt} at t = {self.time}: nothing limits it "
                                   "(no sound speed and no force); set [time] dt_max")
+        if dt < ph.dt_min:
+            from psph.guards import timestep_collapse
+            raise SimulationError(timestep_collapse(self, dt))
         return dt
 
     def timestep_limits(self, rows=None) -> dict:
