@@ -58,6 +58,25 @@ def in_range(lo, hi, lo_open=False):
 
 NUMBER = (int, float)
 
+#: scheme -> the [kernel] keys it sets.  A scheme lives in [kernel] because every
+#: key it sets is a [kernel] key (so are the h rules an adaptive scheme will add):
+#: the keys that override it sit beside it, in the same table.
+#:
+#: sph: classical SPH, the cubic spline (eq. 7) with constant h and its self term;
+#: gasper: GASPHER (eq. 8) with the self term that reads a uniform gas best, the
+#:   volume self term (docs/method.md: its measured bias per dimension and h/dx);
+#: gasper_paper: GASPHER exactly as the paper prints it, j = i excluded (eq. A10,
+#:   i != j) and eq. 8's 1D factor 2/(sqrt(pi) h) (densities twice the physical
+#:   ones in 1D, same dynamics as "unit").
+SCHEMES = {
+    "sph": {"type": "cubic", "self_term": "include", "normalisation": "unit"},
+    "gasper": {"type": "gasper", "self_term": "volume", "normalisation": "unit"},
+    "gasper_paper": {"type": "gasper", "self_term": "exclude", "normalisation": "printed"},
+}
+
+#: the [kernel] keys a scheme sets
+SCHEME_KEYS = ("type", "self_term", "normalisation")
+
 SCHEMA = {
     "scene": {
         "name": Key(str, doc="run name; output goes to runs/<name>/ by default"),
@@ -69,6 +88,9 @@ SCHEMA = {
         "statistics_every": Key(int, 10, positive, doc="steps between statistics lines"),
     },
     "kernel": {
+        "scheme": Key(str, "none", choices=("none",) + tuple(SCHEMES),
+                      doc="sets type, self_term and normalisation together (SCHEMES); "
+                          "keys given beside it override it; none: the keys alone"),
         "type": Key(str, "gasper", choices=tuple(KERNELS)),
         "h": Key(NUMBER, check=positive, doc="smoothing length (constant for SPH and GASPHER)"),
         "cutoff": Key(NUMBER, 4.0, in_range(1.0, 20.0, lo_open=True),
@@ -327,6 +349,7 @@ def validate(raw: dict, source: str = "<scene>") -> Scene:
     data = {}
     for sec, schema in SCHEMA.items():
         data[sec] = validate_section(f"{source}: [{sec}]", raw.get(sec, {}), schema)
+    _apply_scheme(data["kernel"], raw.get("kernel", {}), source)
     setup = raw.get("setup")
     if not isinstance(setup, dict) or "kind" not in setup:
         raise SceneError(f"{source}: [setup] needs kind = one of {', '.join(map(repr, SETUPS))}")
@@ -344,6 +367,33 @@ def validate(raw: dict, source: str = "<scene>") -> Scene:
         if msg:
             raise SceneError(f"{source}: [setup] {msg}")
     return Scene(data, source)
+
+
+def _apply_scheme(kernel: dict, given: dict, source: str) -> None:
+    """Fill the keys the scheme sets that ``given`` (the raw table) leaves out; refuse
+    an explicit key that contradicts what the scheme is."""
+    name = kernel["scheme"]
+    if name == "none":
+        return
+    for key, value in SCHEMES[name].items():
+        if key not in given:
+            kernel[key] = value
+    where = f"{source}: [kernel] scheme = {name!r}"
+    if name == "sph" and kernel["type"] == "gasper":
+        raise SceneError(f"{where} and type = 'gasper' contradict (sph is constant-h SPH "
+                         "with a kernel that has its self term): use scheme = 'gasper' or "
+                         "'gasper_paper', or drop type")
+    if name == "sph" and kernel["self_term"] == "volume":
+        raise SceneError(f"{where} and self_term = 'volume' contradict (the volume self term "
+                         "is GASPHER's): use scheme = 'gasper', or drop self_term")
+    if name.startswith("gasper") and kernel["type"] != "gasper":
+        raise SceneError(f"{where} and type = {kernel['type']!r} contradict (the scheme is "
+                         "the GASPHER kernel): use scheme = 'sph' for another kernel, or "
+                         "drop type")
+    if name == "gasper_paper" and kernel["self_term"] not in ("exclude", "auto"):
+        raise SceneError(f"{where} and self_term = {kernel['self_term']!r} contradict (the "
+                         "paper excludes j = i): use scheme = 'gasper' for the volume self "
+                         "term, or drop self_term")
 
 
 def _cross_checks(d: dict, source: str) -> None:
@@ -435,6 +485,18 @@ def load_scene(path, preset: str | None = None, overrides=()) -> Scene:
     return resolve(raw, path, preset, overrides)
 
 
+def _merge_layer(raw: dict, layer: dict) -> dict:
+    """Merge a preset or ``--set`` layer; a layer that names a scheme drops the
+    scheme's keys set below it (the file, an earlier layer), so that
+    ``--set kernel.scheme=sph`` runs SPH on a scene whose file says type = "gasper".
+    Keys the layer sets itself, or later layers set, still override the scheme."""
+    kernel = layer.get("kernel")
+    if isinstance(kernel, dict) and "scheme" in kernel and isinstance(raw.get("kernel"), dict):
+        raw = dict(raw)
+        raw["kernel"] = {k: v for k, v in raw["kernel"].items() if k not in SCHEME_KEYS}
+    return deep_merge(raw, layer)
+
+
 def resolve(raw: dict, source: str = "<scene>", preset=None, overrides=()) -> Scene:
     """Apply a preset and overrides to a raw scene dict and validate it."""
     presets = raw.get("presets", {})
@@ -442,8 +504,8 @@ def resolve(raw: dict, source: str = "<scene>", preset=None, overrides=()) -> Sc
         if preset not in presets:
             names = ", ".join(presets) or "none defined"
             raise SceneError(f"{source}: no preset {preset!r} (presets: {names})")
-        raw = deep_merge(raw, presets[preset])
+        raw = _merge_layer(raw, presets[preset])
     for text in overrides:
-        raw = deep_merge(raw, parse_assignment(text))
+        raw = _merge_layer(raw, parse_assignment(text))
     raw = {k: v for k, v in raw.items() if k != "presets"}
     return validate(raw, source)
