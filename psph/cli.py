@@ -300,7 +300,9 @@ def _run(args) -> int:
         domain = MPIDomain.for_scene(scene, MPI.COMM_WORLD)
         rank = domain.rank
     if rank == 0:
-        print(f"psph: running {scene.name!r} ({scene.source}), kernel {scene.kernel.type}, "
+        print(f"psph: running {scene.name!r} ({scene.source}), kernel {scene.kernel.type}"
+              + (f" (scheme {scene.kernel.scheme})" if scene.kernel.scheme != "none" else "")
+              + f", "
               f"{scene.dim}D, -> {out}", file=sys.stderr)
         from psph.units import describe_units
         if describe_units(scene):

@@ -31,6 +31,7 @@ import numpy as np
 
 from psph.guards import (InjectedFailure, every_rank_arrives, failure_wait_seconds,
                          non_finite_state)
+from psph.density_check import FILENAME as DENSITY_FILE, initial_density_check, not_checked_line
 from psph.io.checkpoint import (CheckpointError, CheckpointWriter, StateCopy, list_checkpoints,
                                 newest_valid_checkpoint, read_checkpoint)
 from psph.io.output import SnapshotWriter
@@ -68,6 +69,8 @@ class RunSummary:
     units: str = ""
     #: open boundaries: "injected N, accreted N, ejected N, merged N"
     boundaries: str = ""
+    #: the initial density check (psph.density_check), as in density_check.txt
+    density: str = ""
 
     def text(self) -> str:
         done = self.steps - self.start_step
@@ -81,9 +84,10 @@ class RunSummary:
                 + (f"momentum error = {self.momentum_error:.3e}\n" if math.isfinite(
                     self.momentum_error) else "momentum not conserved (external forces)\n")
                 + (f"  {self.boundaries}\n" if self.boundaries else "")
+                + (f"  {self.density}\n" if self.density else "")
                 + (f"{self.units}\n" if self.units else "")
                 + f"  output: {self.out_dir} ({len(self.snapshots)} snapshots, statistics.csv, "
-                f"scene.toml, checkpoints/)")
+                f"scene.toml, {DENSITY_FILE}, checkpoints/)")
 
 
 def prepare_output_dir(out_dir: str, overwrite: bool = False) -> None:
@@ -152,6 +156,7 @@ def run_scene(scene, out_dir: str, steps: int | None = None, end_time: float | N
     _barrier(domain)
     t_end = scene.scene.end_time if end_time is None else float(end_time)
     sim = Simulation(scene, domain=domain)
+    density = _check_initial_density(sim, out_dir, rank, stream or sys.stderr)
     snaps = SnapshotWriter(out_dir, scene.scene.snapshot_interval, sim.time)
     stats = StatisticsMonitor(os.path.join(out_dir, "statistics.csv"),
                               scene.scene.statistics_every, rank)
@@ -159,7 +164,22 @@ def run_scene(scene, out_dir: str, steps: int | None = None, end_time: float | N
     _mark_finished(out_dir, rank, None)
     snaps.write(sim)
     stats.record(sim)
-    return _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
+    summary = _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
+    summary.density = density
+    return summary
+
+
+def _check_initial_density(sim, out_dir, rank, stream) -> str:
+    """Compare the first summation density with the setup's (every rank takes part);
+    rank 0 warns when it is more than 5 % off and keeps the line in density_check.txt."""
+    check = initial_density_check(sim)
+    line = not_checked_line(sim.scene) if check is None else check.line()
+    if rank == 0:
+        if check is not None and check.off:
+            print(check.warning(), file=stream)
+        with open(os.path.join(out_dir, DENSITY_FILE), "w") as f:
+            f.write(line + "\n")
+    return line
 
 
 def resume_run(target: str, steps: int | None = None, end_time: float | None = None,
@@ -253,7 +273,13 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
         print(f"psph: resuming {scene.name!r} from {path} (step {ck.step}, t = {ck.time:.6g}, "
               f"{ck.n_total} particles, written on {ck.nranks} rank(s)) on {size} rank(s)",
               file=stream)
-    return _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
+    summary = _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
+    density = os.path.join(out_dir, DENSITY_FILE)
+    if os.path.isfile(density):
+        # the check of the run's start; a resumed run has no start of its own
+        with open(density) as f:
+            summary.density = f.readline().strip()
+    return summary
 
 
 #: written to the run directory when a run reaches its end (batch scripts stop resubmitting)

@@ -54,3 +54,8 @@ def build(scene):
     hi = np.zeros(3)
     hi[:dim] = s.length
     return InitialConditions(arrays, lo, hi)
+
+
+def initial_density(setup, position):
+    """The lattice's uniform density (psph.density_check)."""
+    return np.full(len(position), float(setup.rho))

@@ -79,3 +79,8 @@ def build(scene):
     lo = np.array([s.x_min, 0.0, 0.0])
     hi = np.array([s.x_max, 0.0, 0.0])
     return InitialConditions(arrays, lo, hi)
+
+
+def initial_density(setup, position):
+    """Each particle's own initial state: rho_left left of the diaphragm, else rho_right."""
+    return np.where(position[:, 0] < setup.x_interface, setup.rho_left, setup.rho_right)

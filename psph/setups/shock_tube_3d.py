@@ -13,6 +13,7 @@ import numpy as np
 
 from psph.kernels import get_kernel
 from psph.scene import NUMBER, Key, non_negative, positive
+from psph.setups import shock_tube
 from psph.setups.shock_tube import STATE_KEYS, check_interface
 
 SCHEMA = {
@@ -80,3 +81,6 @@ def build(scene):
     lo = np.array([s.x_min, 0.0, 0.0])
     hi = np.array([s.x_max, k * dx, k * dx])
     return InitialConditions(arrays, lo, hi)
+
+#: each particle's own initial state along x, as in the 1D tube (psph.density_check)
+initial_density = shock_tube.initial_density
