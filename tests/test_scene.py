@@ -38,7 +38,7 @@ def test_scene_is_frozen():
 
 
 @pytest.mark.parametrize("override,fragment", [
-    ("kernel.hh=0.05", "[kernel] unknown key 'hh'; accepted keys: type, h,"),
+    ("kernel.hh=0.05", "[kernel] unknown key 'hh'; accepted keys: scheme, type, h,"),
     ("kernel.h=-0.05", "[kernel] h = -0.05: must be > 0"),
     ("kernel.h=\"big\"", "[kernel] h = 'big' (str): expected a number"),
     ("kernel.type=wendland", "[kernel] type = 'wendland': accepted values are 'cubic', 'gaussian', "
