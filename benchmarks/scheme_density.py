@@ -3,7 +3,8 @@
     python benchmarks/scheme_density.py            # writes benchmarks/results/scheme_density.{json,txt}
 
 Every particle of a perfect lattice has the same neighbourhood, so rho / rho_true
-is one number per (scheme, dimension, h/dx); the table gives it for h = dx,
+is one number per (scheme, dimension, h/dx); beside it, the mean over a lattice
+jittered by up to 0.3 dx per axis (seed 1).  The table gives them for h = dx,
 1.5 dx, 2 dx and 3 dx with each scheme's defaults (GASPHER truncated at the
 default l = 4).  Densities are divided by the kernel's weight (2 for eq. 8's
 printed 1D form), i.e. they are the physical densities the dynamics see.
@@ -24,8 +25,8 @@ RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 RATIOS = (1.0, 1.5, 2.0, 3.0)
 
 
-def lattice_ratio(scheme, dim, ratio, cutoff=4.0):
-    """rho / rho_true on a perfect periodic lattice (min, max over the particles)."""
+def lattice_ratio(scheme, dim, ratio, cutoff=4.0, jitter=0.0):
+    """rho / rho_true on a periodic lattice (min, max, mean over the particles)."""
     support = cutoff if scheme != "sph" else 2.0
     # the box must hold the support twice over (no particle meets its own image twice)
     n = max({1: 64, 2: 24, 3: 12}[dim], int(np.ceil(2 * support * ratio)) + 2)
@@ -33,30 +34,33 @@ def lattice_ratio(scheme, dim, ratio, cutoff=4.0):
         "scene": {"name": "density", "dimension": dim, "end_time": 1.0},
         "kernel": {"scheme": scheme, "h": ratio / n, "cutoff": cutoff},
         "boundaries": {"periodic": ["x", "y", "z"][:dim]},
-        "setup": {"kind": "lattice", "n_per_axis": n, "rho": 1.0},
+        "setup": {"kind": "lattice", "n_per_axis": n, "rho": 1.0, "jitter": jitter},
     })
     sim = Simulation(scene)
     rho = sim.store["density"] / kernel_weight(scene)
-    return float(rho.min()), float(rho.max()), float(sim.store["neighbours"].mean())
+    return float(rho.min()), float(rho.max()), float(rho.mean())
 
 
 def main():
     rows = []
-    lines = ["rho / rho_true on a perfect periodic lattice (each scheme's defaults, l = 4)",
-             f"{'scheme':13} {'dim':>3} " + "".join(f"{f'h = {r:g} dx':>12}" for r in RATIOS)]
+    lines = ["rho / rho_true on a perfect periodic lattice (in brackets: the mean on one "
+             "jittered by up to 0.3 dx per axis); each scheme's defaults, l = 4",
+             f"{'scheme':13} {'dim':>3} " + "".join(f"{f'h = {r:g} dx':>18}" for r in RATIOS)]
     for scheme in SCHEMES:
         for dim in (1, 2, 3):
             cells = []
             for ratio in RATIOS:
-                lo, hi, nngb = lattice_ratio(scheme, dim, ratio)
+                lo, hi, _ = lattice_ratio(scheme, dim, ratio)
+                _, _, jittered = lattice_ratio(scheme, dim, ratio, jitter=0.3)
                 rows.append({"scheme": scheme, "dim": dim, "h_over_dx": ratio, "min": lo,
-                             "max": hi, "neighbours": nngb})
-                cells.append(f"{0.5 * (lo + hi):.4f}")
-            lines.append(f"{scheme:13} {dim:>3} " + "".join(f"{c:>12}" for c in cells))
+                             "max": hi, "jittered_mean": jittered})
+                cells.append(f"{0.5 * (lo + hi):.4f} ({jittered:.4f})")
+            lines.append(f"{scheme:13} {dim:>3} " + "".join(f"{c:>18}" for c in cells))
             print(lines[-1], flush=True)
     os.makedirs(RESULTS, exist_ok=True)
     with open(os.path.join(RESULTS, "scheme_density.json"), "w") as f:
-        json.dump({"meta": {"date": time.strftime("%Y-%m-%d %H:%M"), "cutoff": 4.0},
+        json.dump({"meta": {"date": time.strftime("%Y-%m-%d %H:%M"), "cutoff": 4.0,
+                            "jitter": 0.3},
                    "rows": rows}, f, indent=1)
     with open(os.path.join(RESULTS, "scheme_density.txt"), "w") as f:
         f.write("\n".join(lines) + "\n")
