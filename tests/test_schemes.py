@@ -2,6 +2,9 @@
 import io
 import math
 import os
+import shutil
+import subprocess
+import sys
 import tomllib
 
 import numpy as np
@@ -219,3 +222,28 @@ def test_check_skips_the_walls_and_sees_the_diaphragm_only_in_its_tails(tmp_path
     # then the 10 wall particles are left out and the band is the lattice's 1
     assert check.n == 491
     assert abs(check.p5 - 1) < 1e-4 and abs(check.p95 - 1) < 1e-4 and not check.off
+
+
+@pytest.mark.skipif(shutil.which("mpirun") is None, reason="no mpirun")
+def test_check_is_the_same_on_two_ranks_and_warns_once(tmp_path):
+    # given the quick 3D tube (h = 1.4 dx) with the volume self term, on 1 and 2 ranks
+    root = os.path.dirname(JOBS)
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    lines, errs = [], []
+    for nranks in (1, 2):
+        out = tmp_path / f"p{nranks}"
+        cmd = [sys.executable, "-m", "psph.cli", "run", os.path.join(JOBS, "sod_3d.toml"),
+               "--preset", "quick", "--set", "kernel.scheme=gasper", "--steps", "0",
+               "--quiet", "--out", str(out)]
+        if nranks > 1:
+            cmd = [shutil.which("mpirun"), "-n", "2", "--oversubscribe"] + cmd
+        done = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True,
+                              timeout=300)
+        assert done.returncode == 0, done.stderr[-2000:]
+        lines.append((out / "density_check.txt").read_text())
+        errs.append(done.stderr)
+    # then the recorded line is the same, character for character: 0.8944 of the density
+    # (the volume self term in 3D at h = 1.4 dx, docs/method.md)
+    assert lines[0] == lines[1] and "median 0.8944" in lines[0]
+    # and rank 0 alone warned
+    assert [e.count("psph: warning: the initial summation density") for e in errs] == [1, 1]
