@@ -247,3 +247,11 @@ def test_check_is_the_same_on_two_ranks_and_warns_once(tmp_path):
     assert lines[0] == lines[1] and "median 0.8944" in lines[0]
     # and rank 0 alone warned
     assert [e.count("psph: warning: the initial summation density") for e in errs] == [1, 1]
+
+
+def test_a_resumed_run_repeats_the_check_of_its_start(tmp_path):
+    from psph.run import resume_run
+
+    _, first = run_start(tmp_path, "kernel.scheme=gasper", "checkpoint.every_steps=1")
+    resumed = resume_run(str(tmp_path), steps=2, progress=False, stream=io.StringIO())
+    assert resumed.density == first.density and "median 0.9523" in resumed.density
