@@ -52,8 +52,9 @@ def suggested_fix(scene) -> str:
         return "use kernel.scheme = 'gasper' or kernel.self_term = 'volume'"
     if k.type != "gasper" and k.self_term == "exclude":
         return "set kernel.self_term = 'auto' (the kernel's own self term)"
-    return ("raise kernel.h against the particle spacing (docs/method.md gives each "
-            "scheme's lattice density by h/dx) or use kernel.scheme = 'sph'")
+    fix = ("raise kernel.h against the particle spacing (docs/method.md gives each "
+           "scheme's lattice density by h/dx)")
+    return fix + " or use kernel.scheme = 'sph'" if k.type == "gasper" else fix
 
 
 @dataclass(frozen=True)

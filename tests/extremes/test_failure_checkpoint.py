@@ -117,7 +117,8 @@ def test_cli_error_in_a_step_is_one_line_naming_the_checkpoint(scene_file, tmp_p
     run = str(tmp_path / "run")
     monkeypatch.setenv("PSPH_TEST_FAIL", "0:3:density")
     rc = main(["run", scene_file, "--out", run, "--steps", "12", "--quiet"])
-    err = capsys.readouterr().err.splitlines()
+    # (the jittered lattice at h = 0.96 dx also gets the initial density warning)
+    err = [x for x in capsys.readouterr().err.splitlines() if not x.startswith("psph: warning")]
     assert rc == 2
     assert err[1:] == [
         "psph: error: PSPH_TEST_FAIL: injected failure in the density pass of step 3 on rank 0; "
