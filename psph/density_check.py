@@ -7,11 +7,12 @@ state; the lattice), w the kernel's weight (2 for eq. 8's printed 1D form, whose
 densities are twice the physical ones; 1 otherwise).  Fixed (wall) particles
 are left out; particles near free edges and the tubes' diaphragm are what the
 5th-95th percentile band leaves out.  The median and the band come from two
-levels of histograms summed over the ranks (no particle is gathered): they are
-the same on any rank count and within 1.3e-9 of the exact order statistics
-(nearest rank) for ratios below 4.  A run whose median or band edge is more than ``THRESHOLD`` off 1
-says so at its start (rank 0) and in its summary; ``density_check.txt`` in the
-run directory keeps the line.
+levels of histograms summed over the ranks (no particle is gathered; the counts
+add exactly, so the figures are the same on any rank count), within 1.3e-9 of
+the exact order statistics (nearest rank) for ratios below 4.  A run whose
+median or band edge is more than ``THRESHOLD`` off 1 says so at its start
+(rank 0) and in its summary; ``density_check.txt`` in the run directory keeps
+the line.
 """
 from __future__ import annotations
 
