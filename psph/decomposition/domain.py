@@ -57,7 +57,8 @@ class MPIDomain:
     dim : int
     rebalance_threshold : float, default 1.1
         A new ORB is made when max / mean of the per-rank cost (sum of
-        neighbour counts + 1 of the owned particles) exceeds this.
+        neighbour counts + 1 of the owned particles, times 2^level with block time
+        steps) exceeds this.
     layout : str, default "orb"
         One of :data:`LAYOUTS`.
     """
@@ -150,6 +151,10 @@ class MPIDomain:
         elif self.layout != "single":
             cost = store["neighbours"].astype(np.float64) + 1.0 if store.has("neighbours") \
                 else np.ones(store.n)
+            if store.has("time_level"):
+                # block steps: a particle on level L is computed 2^L times a cycle, so
+                # the ORB balances the work of a whole cycle
+                cost = cost * np.ldexp(1.0, store["time_level"])
             t0 = MPI.Wtime()
             self.last_imbalance = load_imbalance(self.comm, float(cost.sum()))
             self.comm_seconds += MPI.Wtime() - t0
