@@ -343,7 +343,7 @@ def validate(raw: dict, source: str = "<scene>") -> Scene:
     if not isinstance(setup, dict) or "kind" not in setup:
         raise SceneError(f"{source}: [setup] needs kind = one of {', '.join(map(repr, SETUPS))}")
     kind = setup["kind"]
-    if kind not in SETUPS:
+    if not isinstance(kind, str) or kind not in SETUPS:  # a list or a table cannot be looked up
         raise SceneError(f"{source}: [setup] kind = {kind!r}: accepted values are "
                          + ", ".join(map(repr, SETUPS)))
     module = SETUPS[kind]
@@ -388,6 +388,23 @@ def _cross_checks(d: dict, source: str) -> None:
                          "singular at r = 0 in 2D/3D; use 'auto' or 'exclude'")
 
 
+#: a binary whose mass ratio lies outside [1 / this, this] is refused (L1 within 1e-9 of a star)
+MASS_RATIO_MAX = 1e12
+
+#: a cone of injectors whose lattice may hold more points than this (injector_bound, about
+#: 4x the true count in 3D) is refused at validation: cone_points would take minutes
+MAX_INJECTORS = 10_000_000
+
+
+def injector_bound(aperture_deg: float, length: float, spacing: float, dim: int) -> float:
+    """An upper bound on the points of :func:`psph.boundaries.injection.cone_points`."""
+    if not length / spacing <= MAX_INJECTORS:
+        return math.inf  # no floor(inf), no float power to overflow
+    layers = max(math.floor(length / spacing + 1e-9), 1)
+    across = 2.0 * math.floor(layers * math.tan(math.radians(aperture_deg) / 2.0) + 1e-9) + 1.0
+    return layers * across ** (dim - 1)
+
+
 def kernel_radius(d: dict) -> float:
     """The interaction radius of a scene dict's kernel: support h (2 h cubic, cutoff h else)."""
     k = d["kernel"]
@@ -416,6 +433,12 @@ def _disc_checks(d: dict, source: str) -> None:
         return
     from psph.physics.gravity import lagrange_l1, roche_potential
 
+    ratio = g["m1"] / g["m2"]
+    if not (MASS_RATIO_MAX ** -1 <= ratio <= MASS_RATIO_MAX and math.isfinite(g["m1"] + g["m2"])):
+        # L1 is then closer to a star than the root finder's bracket (1e-9 of the separation)
+        raise SceneError(f"{source}: [gravity] m1 = {g['m1']!r}, m2 = {g['m2']!r}: the mass ratio "
+                         f"m1/m2 = {ratio:.3g} must be within [{MASS_RATIO_MAX ** -1:g}, "
+                         f"{MASS_RATIO_MAX:g}] and m1 + m2 finite")
     m1 = g["m1"] / (g["m1"] + g["m2"])
     x_l1 = lagrange_l1(m1)
     if b["accretion_radius"] >= x_l1:
@@ -433,8 +456,16 @@ def _disc_checks(d: dict, source: str) -> None:
             raise SceneError(f"{source}: [injection] length = {inj['length']!r}: must be < "
                              f"{x_l1 - b['accretion_radius']:.4g} (from L1 at x = {x_l1:.4g} to "
                              "the accretion sphere)")
-        pts = cone_points((x_l1, 0.0, 0.0), inj["aperture"], inj["length"],
-                          inj["spacing"] * d["kernel"]["h"], dim)
+        spacing = inj["spacing"] * d["kernel"]["h"]
+        n_bound = injector_bound(inj["aperture"], inj["length"], spacing, dim)
+        if n_bound > MAX_INJECTORS:
+            # cone_points is a Python loop over the cone's lattice: minutes, then memory
+            raise SceneError(f"{source}: [injection] length = {inj['length']!r} with spacing = "
+                             f"{inj['spacing']!r} h (kernel.h = {d['kernel']['h']!r}) puts up "
+                             f"to {n_bound:.3g} injectors in the cone (more than "
+                             f"{MAX_INJECTORS:g}): raise kernel.h or injection.spacing, or "
+                             "shorten injection.length")
+        pts = cone_points((x_l1, 0.0, 0.0), inj["aperture"], inj["length"], spacing, dim)
         phi_l1 = float(roche_potential(np.array([[x_l1, 0.0, 0.0]]), m1)[0])
         if len(pts) and roche_potential(pts, m1).max() > phi_l1:
             raise SceneError(f"{source}: [injection] aperture = {inj['aperture']!r}, length = "
