@@ -19,14 +19,12 @@ import os
 import tomllib
 
 import pytest
+from hypothesis import HealthCheck, given, settings  # a test extra: jobs/setup.sh installs it
+from hypothesis import strategies as st
 
-hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
-from psph.physics.hydro import AV_FORMS  # noqa: E402
-from psph.scene import NUMBER, REQUIRED, SCHEMA, SECTIONS, SceneError, resolve  # noqa: E402
-from psph.setups import SETUPS  # noqa: E402
+from psph.physics.hydro import AV_FORMS
+from psph.scene import NUMBER, REQUIRED, SCHEMA, SECTIONS, SceneError, resolve
+from psph.setups import SETUPS
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
 
