@@ -250,7 +250,10 @@ def _dispatch(args) -> int:
         return 0
     if args.command == "info":
         from psph.io.info import snapshot_info
-        print(snapshot_info(args.file))
+        problems = []
+        print(snapshot_info(args.file, problems))
+        if problems:  # summarised for the diagnosis, but not a file to use
+            raise problems[0]
         return 0
     if args.command == "plot":
         from psph.analysis.disc_plots import plot_run

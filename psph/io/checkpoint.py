@@ -295,9 +295,10 @@ def verify_checkpoint(path: str) -> None:
             if "State" not in f or "Particles" not in f:
                 raise CheckpointError(f"checkpoint {path!r} is not a psph checkpoint "
                                       "(no /State or /Particles group)")
-    except OSError as exc:
+    except (OSError, RuntimeError, KeyError) as exc:  # RuntimeError: damaged metadata
         msg = str(exc)
-        why = "is truncated" if "truncated" in msg else "is not a readable HDF5 file"
+        why = ("is truncated" if "truncated" in msg else "is not a readable HDF5 file"
+               if isinstance(exc, OSError) else "is damaged")
         raise CheckpointError(f"checkpoint {path!r} {why} ({msg})") from None
     digest = file_sha256(path)
     if digest != text[0]:
@@ -340,6 +341,7 @@ def read_checkpoint(path: str, verify: bool = True, particles: bool = True,
             if particles:
                 sl = slice(None) if rows is None else rows
                 arrays = {k: ds[sl] for k, ds in f["Particles"].items()}
+                _check_particles(path, arrays)
             return Checkpoint(
                 path=path, time=float(st["time"]), step=int(st["step"]), dt=float(st["dt"]),
                 wall_impulse=np.asarray(st["wall_impulse"], dtype=float),
@@ -351,9 +353,24 @@ def read_checkpoint(path: str, verify: bool = True, particles: bool = True,
                 counters=_attrs(f["Counters"]),
                 handlers={k: _attrs(g) for k, g in f["Handlers"].items()},
                 arrays=arrays)
-    except (KeyError, OSError) as exc:
+    except (KeyError, OSError, RuntimeError, ValueError, TypeError) as exc:
+        # h5py's errors for missing or damaged objects, numpy's and tomllib's for damaged
+        # attribute values (UnicodeDecodeError is a ValueError)
         raise CheckpointError(f"checkpoint {path!r} is incomplete or not a psph checkpoint "
                               f"({exc})") from None
+
+
+def _check_particles(path, arrays: dict) -> None:
+    """Masses and smoothing lengths of a run are positive: anything else is a damaged file
+    (one whose checksum was written over damaged bytes, or another tool's).  A non-finite
+    state is left to the run's own check of the state it starts from, which names the
+    particle (psph.guards.non_finite_state)."""
+    for key in ("mass", "smoothing_length"):
+        a = arrays.get(key)
+        if a is not None and a.size and not np.all(a > 0):  # also catches NaN
+            raise CheckpointError(f"checkpoint {path!r}: /Particles/{key} holds "
+                                  f"{a[~(a > 0)][0]:.6g}, not a positive number: the file is "
+                                  "damaged; use an older checkpoint")
 
 
 def list_checkpoints(directory: str) -> list:

@@ -7,10 +7,14 @@ import numpy as np
 from psph.io.snapshot import read_snapshot
 
 
-def snapshot_info(path) -> str:
-    """Time, particle count, fields with their ranges, the scene (snapshot or checkpoint)."""
+def snapshot_info(path, problems: list | None = None) -> str:
+    """Time, particle count, fields with their ranges, the scene (snapshot or checkpoint).
+
+    A checkpoint that fails verification is still summarised (its status line
+    says why); the CheckpointError is appended to ``problems`` when given.
+    """
     if _is_checkpoint(path):
-        return checkpoint_info(path)
+        return checkpoint_info(path, problems)
     snap = read_snapshot(path)
     lines = [f"{path}: {snap.code} {snap.version} snapshot, {snap.dimension}D",
              f"  time {snap.time:.6g}, step {snap.step}, {snap.n_particles} particles, "
@@ -20,7 +24,7 @@ def snapshot_info(path) -> str:
     return "\n".join(lines)
 
 
-def checkpoint_info(path) -> str:
+def checkpoint_info(path, problems: list | None = None) -> str:
     from psph.io.checkpoint import CheckpointError, read_checkpoint, verify_checkpoint
 
     try:
@@ -28,7 +32,14 @@ def checkpoint_info(path) -> str:
         status = "valid (SHA-256 matches)"
     except CheckpointError as exc:
         status = f"NOT VALID: {exc}"
-    ck = read_checkpoint(path, verify=False)
+        if problems is not None:
+            problems.append(exc)
+    try:
+        ck = read_checkpoint(path, verify=False)
+    except CheckpointError:
+        if problems:
+            raise problems[0] from None  # the first reason: the checksum, say
+        raise
     lines = [f"{path}: psph {ck.version} checkpoint, {status}",
              f"  time {ck.time:.17g}, step {ck.step}, dt {ck.dt:.17g}, {ck.n_total} particles, "
              f"written on {ck.nranks} rank(s), end time {ck.end_time:g}",
@@ -36,8 +47,20 @@ def checkpoint_info(path) -> str:
     if ck.counters:
         lines.append("  counters: " + ", ".join(f"{k} = {v}" for k, v in ck.counters.items()))
     lines += _field_lines(ck.arrays)
+    from psph.guards import CHECKED_FIELDS
+
+    bad = [k for k in CHECKED_FIELDS if k in ck.arrays and not np.all(np.isfinite(ck.arrays[k]))]
+    if bad and problems is not None and not problems:
+        # psph never checkpoints a non-finite state (docs/stability.md): the file is damaged
+        problems.append(CheckpointError(f"checkpoint {path!r}: /Particles/{bad[0]} holds a "
+                                        "non-finite value: the file is damaged; use an older "
+                                        "checkpoint"))
     import tomllib
-    lines += _scene_lines(tomllib.loads(ck.scene_text))
+    try:
+        lines += _scene_lines(tomllib.loads(ck.scene_text))
+    except tomllib.TOMLDecodeError as exc:
+        raise CheckpointError(f"checkpoint {path!r}: its scene_toml is not valid TOML ({exc}): "
+                              "the file is damaged") from None
     return "\n".join(lines)
 
 
@@ -45,7 +68,7 @@ def _is_checkpoint(path) -> bool:
     try:
         with h5py.File(path, "r") as f:
             return "State" in f and "Particles" in f
-    except OSError:
+    except (OSError, RuntimeError):  # not HDF5, or damaged: read_snapshot says which
         return False
 
 

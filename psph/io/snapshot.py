@@ -68,7 +68,13 @@ class Snapshot:
     @property
     def scene(self) -> dict:
         """The resolved scene the run used, as a nested dict."""
-        return tomllib.loads(self.scene_text) if self.scene_text else {}
+        if not self.scene_text:
+            return {}
+        try:
+            return tomllib.loads(self.scene_text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SnapshotError(f"{self.path!r}: its /Parameters scene_toml is not valid TOML "
+                                f"({exc}): the file is damaged") from None
 
     def __getitem__(self, name):
         return self.fields[name]
@@ -177,46 +183,112 @@ def read_snapshot(path) -> Snapshot:
         f = h5py.File(path, "r")
     except OSError as exc:
         raise SnapshotError(f"{path!r} is not a readable HDF5 file ({exc})") from None
-    with f:
-        if "Header" not in f or "PartType0" not in f:
-            raise SnapshotError(
-                f"{path!r} has no /Header or /PartType0 group: not a SWIFT-layout snapshot")
-        hdr = f["Header"].attrs
-        missing = [k for k in ("Time", "BoxSize") if k not in hdr]
-        if missing:
-            raise SnapshotError(f"{path!r}: /Header lacks the attribute {missing[0]!r}: "
-                                "not a SWIFT-layout snapshot psph can read")
-        dim = int(np.ravel(hdr.get("Dimension", [3]))[0])
-        pt = f["PartType0"]
-        names = {v[0]: k for k, v in SNAPSHOT_FIELDS.items()}
-        fields = {}
-        for name, ds in pt.items():
-            key = names.get(name, name)
-            a = ds[...]
-            if name in ("Coordinates", "Velocities"):
-                a = np.ascontiguousarray(a[:, :dim])
-            if name == "IsFixed":
-                a = a.astype(bool)
-            fields[key] = a
-        if "ids" not in fields:
-            raise SnapshotError(f"{path!r} has no /PartType0/ParticleIDs")
-        order = np.argsort(fields["ids"], kind="stable")
-        fields = {k: v[order] for k, v in fields.items()}
-        scene_text = ""
-        if "Parameters" in f and "scene_toml" in f["Parameters"].attrs:
-            scene_text = f["Parameters"].attrs["scene_toml"]
-            if isinstance(scene_text, bytes):
-                scene_text = scene_text.decode()
-        code = f["Code"].attrs.get("Code", "unknown") if "Code" in f else "unknown"
-        version = f["Code"].attrs.get("psph_version", "") if "Code" in f else ""
-        return Snapshot(
-            path=path,
-            time=float(np.ravel(hdr["Time"])[0]),
-            step=int(np.ravel(hdr.get("Step", [0]))[0]),
-            dimension=dim,
-            box_size=np.asarray(hdr["BoxSize"], dtype=float)[:dim],
-            fields=fields,
-            scene_text=scene_text,
-            code=str(code),
-            version=str(version),
-        )
+    try:
+        with f:
+            snap = _read_open(f, path)
+    except (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexError) as exc:
+        # h5py's errors for a file that opens but whose metadata or data is damaged, and
+        # numpy's for attributes of the wrong type or shape (UnicodeDecodeError is a ValueError)
+        raise SnapshotError(f"{path!r} is damaged: HDF5 cannot read it ({exc})") from None
+    check_particles(path, snap.fields, snap.dimension)
+    return snap
+
+
+#: datasets that must be finite and > 0 (a psph snapshot never holds another value:
+#: psph.guards stops a run before a non-finite state is written)
+_POSITIVE = ("mass", "smoothing_length")
+_NON_NEGATIVE = ("density",)
+
+
+def check_particles(path, fields: dict, dim: int) -> None:
+    """Refuse particle arrays that no run writes: a damaged file, or another code's layout.
+
+    Floating-point data are finite, masses and smoothing lengths positive,
+    densities non-negative, ids unique integers (the shapes are checked on
+    reading).  Raises SnapshotError.
+    """
+    n = len(fields["ids"])
+    for key, a in fields.items():
+        name = SNAPSHOT_FIELDS.get(key, (key,))[0]
+        with np.errstate(over="ignore", invalid="ignore"):  # the sum screens, overflow is fine
+            screen = a.dtype.kind != "f" or not a.size or np.isfinite(np.sum(a))
+        if not screen and not np.all(np.isfinite(a)):
+            bad = int(np.argmax(~np.isfinite(a.reshape(n, -1)).any(axis=1)))
+            raise SnapshotError(f"{path!r}: /PartType0/{name} holds a non-finite value (particle "
+                                f"id {fields['ids'][bad]}): the file is damaged")
+    for key, low, word in [(k, 0.0, "positive") for k in _POSITIVE] \
+            + [(k, None, "non-negative") for k in _NON_NEGATIVE]:
+        a = fields.get(key)
+        if a is None or not a.size or a.dtype.kind not in "fiu":
+            continue
+        bad = (a <= low) if low is not None else (a < 0)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise SnapshotError(f"{path!r}: /PartType0/{SNAPSHOT_FIELDS[key][0]} = {a[i]:.6g} for "
+                                f"particle id {fields['ids'][i]} (must be {word}): the file is "
+                                "damaged")
+    ids = fields["ids"]  # sorted by read_snapshot
+    if ids.dtype.kind not in "iu":
+        raise SnapshotError(f"{path!r}: /PartType0/ParticleIDs are {ids.dtype}, not integers: "
+                            "not a psph snapshot")
+    if n > 1 and np.any(ids[1:] == ids[:-1]):
+        dup = ids[1:][ids[1:] == ids[:-1]][0]
+        raise SnapshotError(f"{path!r}: particle id {dup} appears twice in /PartType0/ParticleIDs:"
+                            " the file is damaged")
+
+
+def _read_open(f, path) -> Snapshot:
+    if "Header" not in f or "PartType0" not in f:
+        raise SnapshotError(
+            f"{path!r} has no /Header or /PartType0 group: not a SWIFT-layout snapshot")
+    hdr = f["Header"].attrs
+    missing = [k for k in ("Time", "BoxSize") if k not in hdr]
+    if missing:
+        raise SnapshotError(f"{path!r}: /Header lacks the attribute {missing[0]!r}: "
+                            "not a SWIFT-layout snapshot psph can read")
+    dim = int(np.ravel(hdr.get("Dimension", [3]))[0])
+    if dim not in (1, 2, 3):
+        raise SnapshotError(f"{path!r}: /Header Dimension = {dim}: the file is damaged or not "
+                            "a psph snapshot")
+    pt = f["PartType0"]
+    names = {v[0]: k for k, v in SNAPSHOT_FIELDS.items()}
+    fields = {}
+    for name, ds in pt.items():
+        key = names.get(name, name)
+        a = ds[...]
+        if name in ("Coordinates", "Velocities") and (a.ndim != 2 or a.shape[1] < dim):
+            raise SnapshotError(f"{path!r}: /PartType0/{name} has shape {a.shape}, not "
+                                "(N, 3): not a SWIFT-layout snapshot psph can read")
+        if name in ("Coordinates", "Velocities"):
+            a = np.ascontiguousarray(a[:, :dim])
+        if name == "IsFixed":
+            a = a.astype(bool)
+        fields[key] = a
+    if "ids" not in fields:
+        raise SnapshotError(f"{path!r} has no /PartType0/ParticleIDs")
+    n = len(fields["ids"]) if fields["ids"].ndim else -1
+    for key, a in fields.items():
+        if a.ndim == 0 or a.shape[0] != n:
+            raise SnapshotError(f"{path!r}: /PartType0/{SNAPSHOT_FIELDS.get(key, (key,))[0]} "
+                                f"has shape {a.shape} for {n} particle ids: the file is "
+                                "damaged or not a psph snapshot")
+    order = np.argsort(fields["ids"], kind="stable")
+    fields = {k: v[order] for k, v in fields.items()}
+    scene_text = ""
+    if "Parameters" in f and "scene_toml" in f["Parameters"].attrs:
+        scene_text = f["Parameters"].attrs["scene_toml"]
+        if isinstance(scene_text, bytes):
+            scene_text = scene_text.decode()
+    code = f["Code"].attrs.get("Code", "unknown") if "Code" in f else "unknown"
+    version = f["Code"].attrs.get("psph_version", "") if "Code" in f else ""
+    return Snapshot(
+        path=path,
+        time=float(np.ravel(hdr["Time"])[0]),
+        step=int(np.ravel(hdr.get("Step", [0]))[0]),
+        dimension=dim,
+        box_size=np.asarray(hdr["BoxSize"], dtype=float)[:dim],
+        fields=fields,
+        scene_text=scene_text,
+        code=str(code),
+        version=str(version),
+    )
