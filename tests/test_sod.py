@@ -87,6 +87,14 @@ def test_gaussian_sod_l1_at_four_times_the_particles(tmp_path_factory, scene):
     assert err <= 2.5e-3, err
 
 
+# Blast wave (p1/p2 = 1e4, t = 42, 2001 particles, h = 2 dx), measured L1 density error
+# (docs/accuracy.md): cubic 0.01643, Gaussian 0.00569. The runs are deterministic; the
+# bounds leave 1.5x for other machines' rounding and numba versions, and still fail a
+# regression as large as the cubic spline's h = dx error (0.25) or a Gaussian one that
+# turns it into the cubic's.
+BLAST_L1 = {"cubic": 0.025, "gaussian": 0.0085}
+
+
 @pytest.mark.parametrize("kernel", ["cubic", "gaussian"])
 def test_blast_wave_runs_to_the_end_and_places_the_shock_within_2h(tmp_path_factory, kernel):
     from psph.analysis.shocktube import measured_shock_position
@@ -96,6 +104,25 @@ def test_blast_wave_runs_to_the_end_and_places_the_shock_within_2h(tmp_path_fact
     assert last.time == pytest.approx(last.scene["scene"]["end_time"], rel=1e-12)
     offset = measured_shock_position(last, sol) - sol.shock_position(last.time)
     assert abs(offset) <= 2 * last.scene["kernel"]["h"], offset
+    assert err <= BLAST_L1[kernel], (kernel, err)
+
+
+def test_pressure_multiplied_viscosity_in_a_shock_tube(tmp_path_factory):
+    # given Sod A with 501 particles, Gaussian h = 2 dx, and the paper's pressure-multiplied
+    # artificial viscosity (eq. A13) instead of Monaghan's
+    sets = ["setup.n_particles=501", "kernel.type=gaussian", "kernel.h=0.4"]
+    _, _, last, _ = run(tmp_path_factory, "sod_a", *sets,
+                        "physics.artificial_viscosity=pressure_multiplied")
+    _, _, mon, _ = run(tmp_path_factory, "sod_a", *sets)
+    err, err_mon = l1_errors(last), l1_errors(mon)
+    # then it captures the shock: measured L1 density 0.00813, velocity 0.0212, the shock
+    # 0.13 h behind (Monaghan: 0.00761, 0.0195, 0.16 h); bounds 1.5x the figures
+    assert err["density"] <= 0.012 and err["velocity"] <= 0.032, err
+    from psph.analysis.shocktube import measured_shock_position
+    sol = exact_for_snapshot(last)
+    assert abs(measured_shock_position(last, sol) - sol.shock_position(last.time)) <= 0.4
+    # and the option is the one that ran: its error is not Monaghan's (5e-4 apart)
+    assert abs(err["density"] - err_mon["density"]) > 2e-4
 
 
 def test_compare_writes_a_png_and_reports_the_errors(tmp_path_factory):
