@@ -63,6 +63,37 @@ def test_entropy_does_not_decrease_through_the_shock(sod_run):
     assert np.min(a1[moving] / a0[moving]) > 0.995, kernel
 
 
+# L1 density error at the paper's layout (2001 particles, h = dx, t = 23), measured
+# (docs/accuracy.md): cubic 0.1111, Gaussian 0.0659 (both under-resolved: the shock 36 h
+# and 16 h behind), GASPHER in the paper's form 5.47 (unit normalisation with the self
+# term excluded: at h = dx the self term it drops is most of the density). The bounds are
+# the figures x 1.2: deterministic runs, so a regression that makes any of them worse fails.
+PAPER_LAYOUT_L1 = {"cubic": 0.133, "gaussian": 0.079, "gasper": 6.6}
+
+
+def test_l1_error_at_the_papers_layout_is_the_measured_one(sod_run):
+    kernel, summary, first, last, stats = sod_run
+    err = l1_errors(last)["density"]
+    assert err <= PAPER_LAYOUT_L1[kernel], (kernel, err)
+    # and none is mistaken for a resolved run (h = 2 dx: 0.014, 0.002, 0.017)
+    assert err > 0.05, (kernel, err)
+
+
+def test_gasper_with_the_volume_self_term_meets_a_bound_at_two_spacings(tmp_path_factory):
+    # given GASPHER with its self-consistent self term at h = 2 dx, 501 particles (the
+    # 2001-particle figure is 0.0166, docs/accuracy.md; this one costs a second)
+    summary, first, last, stats = run(tmp_path_factory, "sod_a", "kernel.type=gasper",
+                                      "kernel.self_term=volume", "setup.n_particles=501",
+                                      "kernel.h=0.4")
+    sol = exact_for_snapshot(last)
+    from psph.analysis.shocktube import measured_shock_position
+    # then measured: L1 0.0195, the shock +0.09 h, energy error 1.5e-6; bounds 1.5x (L1)
+    # and 1 h (the shock)
+    assert l1_errors(last)["density"] <= 0.03
+    assert abs(measured_shock_position(last, sol) - sol.shock_position(last.time)) <= 0.4
+    assert max(abs(x) for x in stats["energy_error"]) < 1e-5
+
+
 def l1_density(tmp_path_factory, scene, kernel, preset):
     summary, first, last, stats = run(tmp_path_factory, scene, f"kernel.type={kernel}",
                                       preset=preset)
