@@ -87,3 +87,32 @@ def test_open_system_error_subtracts_energy_in_and_out():
     assert row["energy_error_rate"] == pytest.approx(0.25 / 2.0 / 13.25)
     assert row["injected_mass"] == 2.0
     assert row["lz"] == pytest.approx(2.0)  # m r x v = 1 * (1,0,0) x (0,2,0)
+
+
+def test_monitor_rows_against_totals_summed_here_step_by_step():
+    # given the quick Sod tube stepped by hand, the monitor recording every step
+    from psph.simulation import Simulation
+
+    sim = Simulation(load_scene(os.path.join(ROOT, "jobs", "sod_a.toml"), "quick"))
+    mon = StatisticsMonitor(None, 1)
+    rows, energy_here, clock, momentum_here = [], [], [0.0], []
+    for k in range(40):
+        if k:
+            clock.append(clock[-1] + sim.step())
+        rows.append(mon.record(sim))
+        s = sim.store
+        m, v, u = s.active("mass"), s.active("velocity"), s.active("internal_energy")
+        energy_here.append(float(np.sum(0.5 * m * np.sum(v * v, axis=1)) + np.sum(m * u)))
+        momentum_here.append(float(np.sum(m * v[:, 0])))
+    # then each row's totals are the sums over the particles, its clock the dts taken,
+    # and its error and error rate the formulas of psph.io.statistics applied to them
+    e = np.array(energy_here)
+    t = np.array(clock)
+    assert np.allclose([r["total"] for r in rows], e, rtol=1e-13)
+    assert np.allclose([r["time"] for r in rows], t, rtol=1e-13, atol=0)
+    assert np.allclose([r["px"] for r in rows], momentum_here, rtol=0, atol=1e-13)
+    assert np.allclose([r["energy_error"] for r in rows], (e - e[0]) / abs(e[0]),
+                       rtol=1e-9, atol=1e-15)
+    rate = np.diff(e) / np.diff(t) / np.abs(e[1:])
+    assert np.allclose([r["energy_error_rate"] for r in rows[1:]], rate, rtol=1e-9, atol=1e-15)
+    assert np.abs(rate).max() > 1e-7  # a real, measurable rate is compared
