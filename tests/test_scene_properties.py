@@ -12,7 +12,6 @@ Deterministic in CI: ``derandomize=True`` (examples drawn from a fixed seed
 derived from the test), no example database, a bounded number of examples.
 """
 import copy
-import datetime
 import glob
 import math
 import os
@@ -23,7 +22,7 @@ from hypothesis import HealthCheck, given, settings  # a test extra: jobs/setup.
 from hypothesis import strategies as st
 
 from psph.physics.hydro import AV_FORMS
-from psph.scene import NUMBER, REQUIRED, SCHEMA, SECTIONS, SceneError, resolve
+from psph.scene import NUMBER, REQUIRED, SCHEMA, SECTIONS, Key, SceneError, resolve
 from psph.setups import SETUPS
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
@@ -47,7 +46,6 @@ PROPERTY = settings(derandomize=True, database=None, deadline=None, max_examples
 
 def schema_of(raw, section):
     if section == "setup":
-        from psph.scene import Key
         return {"kind": Key(str)} | SETUPS[raw["setup"]["kind"]].SCHEMA
     return SCHEMA[section]
 
