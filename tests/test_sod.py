@@ -63,6 +63,37 @@ def test_entropy_does_not_decrease_through_the_shock(sod_run):
     assert np.min(a1[moving] / a0[moving]) > 0.995, kernel
 
 
+# L1 density error at the paper's layout (2001 particles, h = dx, t = 23), measured
+# (docs/accuracy.md): cubic 0.1111, Gaussian 0.0659 (both under-resolved: the shock 36 h
+# and 16 h behind), GASPHER in the paper's form 5.47 (unit normalisation with the self
+# term excluded: at h = dx the self term it drops is most of the density). The bounds are
+# the figures x 1.2: deterministic runs, so a regression that makes any of them worse fails.
+PAPER_LAYOUT_L1 = {"cubic": 0.133, "gaussian": 0.079, "gasper": 6.6}
+
+
+def test_l1_error_at_the_papers_layout_is_the_measured_one(sod_run):
+    kernel, summary, first, last, stats = sod_run
+    err = l1_errors(last)["density"]
+    assert err <= PAPER_LAYOUT_L1[kernel], (kernel, err)
+    # and none is mistaken for a resolved run (h = 2 dx: 0.014, 0.002, 0.017)
+    assert err > 0.05, (kernel, err)
+
+
+def test_gasper_with_the_volume_self_term_meets_a_bound_at_two_spacings(tmp_path_factory):
+    # given GASPHER with its self-consistent self term at h = 2 dx, 501 particles (the
+    # 2001-particle figure is 0.0166, docs/accuracy.md; this one costs a second)
+    summary, first, last, stats = run(tmp_path_factory, "sod_a", "kernel.type=gasper",
+                                      "kernel.self_term=volume", "setup.n_particles=501",
+                                      "kernel.h=0.4")
+    sol = exact_for_snapshot(last)
+    from psph.analysis.shocktube import measured_shock_position
+    # then measured: L1 0.0195, the shock +0.09 h, energy error 1.5e-6; bounds 1.5x (L1)
+    # and 1 h (the shock)
+    assert l1_errors(last)["density"] <= 0.03
+    assert abs(measured_shock_position(last, sol) - sol.shock_position(last.time)) <= 0.4
+    assert max(abs(x) for x in stats["energy_error"]) < 1e-5
+
+
 def l1_density(tmp_path_factory, scene, kernel, preset):
     summary, first, last, stats = run(tmp_path_factory, scene, f"kernel.type={kernel}",
                                       preset=preset)
@@ -87,6 +118,14 @@ def test_gaussian_sod_l1_at_four_times_the_particles(tmp_path_factory, scene):
     assert err <= 2.5e-3, err
 
 
+# Blast wave (p1/p2 = 1e4, t = 42, 2001 particles, h = 2 dx), measured L1 density error
+# (docs/accuracy.md): cubic 0.01643, Gaussian 0.00569. The runs are deterministic; the
+# bounds leave 1.5x for other machines' rounding and numba versions, and still fail a
+# regression as large as the cubic spline's h = dx error (0.25) or a Gaussian one that
+# turns it into the cubic's.
+BLAST_L1 = {"cubic": 0.025, "gaussian": 0.0085}
+
+
 @pytest.mark.parametrize("kernel", ["cubic", "gaussian"])
 def test_blast_wave_runs_to_the_end_and_places_the_shock_within_2h(tmp_path_factory, kernel):
     from psph.analysis.shocktube import measured_shock_position
@@ -96,6 +135,25 @@ def test_blast_wave_runs_to_the_end_and_places_the_shock_within_2h(tmp_path_fact
     assert last.time == pytest.approx(last.scene["scene"]["end_time"], rel=1e-12)
     offset = measured_shock_position(last, sol) - sol.shock_position(last.time)
     assert abs(offset) <= 2 * last.scene["kernel"]["h"], offset
+    assert err <= BLAST_L1[kernel], (kernel, err)
+
+
+def test_pressure_multiplied_viscosity_in_a_shock_tube(tmp_path_factory):
+    # given Sod A with 501 particles, Gaussian h = 2 dx, and the paper's pressure-multiplied
+    # artificial viscosity (eq. A13) instead of Monaghan's
+    sets = ["setup.n_particles=501", "kernel.type=gaussian", "kernel.h=0.4"]
+    _, _, last, _ = run(tmp_path_factory, "sod_a", *sets,
+                        "physics.artificial_viscosity=pressure_multiplied")
+    _, _, mon, _ = run(tmp_path_factory, "sod_a", *sets)
+    err, err_mon = l1_errors(last), l1_errors(mon)
+    # then it captures the shock: measured L1 density 0.00813, velocity 0.0212, the shock
+    # 0.13 h behind (Monaghan: 0.00761, 0.0195, 0.16 h); bounds 1.5x the figures
+    assert err["density"] <= 0.012 and err["velocity"] <= 0.032, err
+    from psph.analysis.shocktube import measured_shock_position
+    sol = exact_for_snapshot(last)
+    assert abs(measured_shock_position(last, sol) - sol.shock_position(last.time)) <= 0.4
+    # and the option is the one that ran: its error is not Monaghan's (5e-4 apart)
+    assert abs(err["density"] - err_mon["density"]) > 2e-4
 
 
 def test_compare_writes_a_png_and_reports_the_errors(tmp_path_factory):
