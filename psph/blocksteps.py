@@ -46,7 +46,7 @@ import math
 import numpy as np
 from numba import njit
 
-from psph.integrate import kick_velocity
+from psph.integrate import check_internal_energy, kick_velocity
 from psph.neighbours import neighbours_within, walk_buffers
 
 #: the finest level a cycle may be refined to (ticks stay below 2^62 in int64)
@@ -345,13 +345,7 @@ def substep(sim, dt_limit=None) -> float:
         c["block_tick"] = 0
         s["tick_start"] = 0
         s["tick_end"] = 0
-    u = s["internal_energy"]
-    if s.n and u.min() < 0.0:
-        i = int(np.argmin(u))
-        raise SimulationError(
-            f"negative internal energy {u[i]:.3g} for particle id {s['ids'][i]} at "
-            f"t = {sim.time:.6g}: lower [time] courant (now {sim.physics.courant}) "
-            "or check the initial conditions")
+    check_internal_energy(sim, sim.time)
     return dt
 
 

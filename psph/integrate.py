@@ -65,8 +65,6 @@ def _kick(sim, dt_half):
 
 def kdk_step(sim, dt: float) -> None:
     """One leapfrog step of length dt on ``sim`` (a psph Simulation)."""
-    from psph.simulation import SimulationError
-
     s = sim.store
     half = 0.5 * dt
     _kick(sim, half)
@@ -82,10 +80,18 @@ def kdk_step(sim, dt: float) -> None:
     u_pred = s["internal_energy"] + s["du_dt"] * half
     sim.compute_forces(v_pred, u_pred)
     _kick(sim, half)
+    check_internal_energy(sim, sim.time + dt)
+
+
+def check_internal_energy(sim, t: float) -> None:
+    """Stop with the particle named when a kick left an internal energy below zero."""
+    from psph.simulation import SimulationError
+
+    s = sim.store
     u = s["internal_energy"]
     if s.n and u.min() < 0.0:
         i = int(np.argmin(u))
         raise SimulationError(
             f"negative internal energy {u[i]:.3g} for particle id {s['ids'][i]} at "
-            f"t = {sim.time + dt:.6g}: lower [time] courant (now {sim.physics.courant}) "
+            f"t = {t:.6g}: lower [time] courant (now {sim.physics.courant}) "
             "or check the initial conditions")

@@ -42,19 +42,24 @@ def check(d: dict):
     return None
 
 
+def cell_centres(k: int, length: float, dim: int):
+    """k^dim points at the centres of a cubic lattice of side ``length`` (3 components,
+    unused ones zero), in C order; returns (positions, spacing)."""
+    dx = length / k
+    grid = np.meshgrid(*[(np.arange(k) + 0.5) * dx] * dim, indexing="ij")
+    pos = np.zeros((k**dim, 3))
+    for a in range(dim):
+        pos[:, a] = grid[a].ravel()
+    return pos, dx
+
+
 def build(scene):
     from psph.setups import InitialConditions
 
     s = scene.setup
     dim = scene.dim
-    k = s.n_per_axis
-    dx = s.length / k
-    axes = [(np.arange(k) + 0.5) * dx] * dim
-    grid = np.meshgrid(*axes, indexing="ij")
-    n = k**dim
-    pos = np.zeros((n, 3))
-    for a in range(dim):
-        pos[:, a] = grid[a].ravel()
+    pos, dx = cell_centres(s.n_per_axis, s.length, dim)
+    n = len(pos)
     if s.jitter:
         rng = np.random.default_rng(s.seed)
         pos[:, :dim] += rng.uniform(-s.jitter, s.jitter, (n, dim)) * dx

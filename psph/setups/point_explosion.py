@@ -47,16 +47,12 @@ def centre(setup) -> np.ndarray:
 def build(scene):
     from psph.setups import InitialConditions
 
+    from psph.setups.lattice import cell_centres
+
     s = scene.setup
     dim = scene.dim
-    k = s.n_per_axis
-    dx = s.length / k
-    axes = [(np.arange(k) + 0.5) * dx] * dim
-    grid = np.meshgrid(*axes, indexing="ij")
-    n = k**dim
-    pos = np.zeros((n, 3))
-    for a in range(dim):
-        pos[:, a] = grid[a].ravel()
+    pos, dx = cell_centres(s.n_per_axis, s.length, dim)
+    n = len(pos)
     mass = np.full(n, s.rho * dx**dim)
     r = np.linalg.norm(pos[:, :dim] - centre(s)[:dim], axis=1)
     hot = r <= s.blast_radius * dx * (1 + 1e-9)
