@@ -181,13 +181,34 @@ def _fmt(v) -> str:
 
 
 def read_statistics(path) -> dict:
-    """Read a statistics.csv into column name -> list of floats."""
+    """Read a statistics.csv into column name -> list of floats.
+
+    A file that is not one (a repeated or empty column name, a row with the
+    wrong number of fields, a field that is not a number) raises ValueError
+    naming the file, the line and the column.
+    """
     if not os.path.exists(path):
         raise FileNotFoundError(f"statistics file {path!r} not found")
     with open(path) as f:
         header = f.readline().strip().split(",")
+        repeated = sorted({c for c in header if header.count(c) > 1})
+        if repeated or "" in header:
+            what = f"repeats column(s) {', '.join(repeated)}" if repeated else "has an empty column name"
+            raise ValueError(f"{path}: line 1 {what}: not a psph statistics file (its header "
+                             f"is one line of distinct names: {', '.join(COLUMNS[:4])}, ...)")
         cols = {c: [] for c in header}
-        for line in f:
-            for c, v in zip(header, line.strip().split(",")):
-                cols[c].append(float(v))
+        for number, line in enumerate(f, start=2):
+            fields = line.strip().split(",")
+            if fields == [""]:
+                continue
+            if len(fields) != len(header):
+                raise ValueError(f"{path}: line {number} has {len(fields)} fields, the header "
+                                 f"{len(header)}: the file is truncated or not a psph statistics "
+                                 "file")
+            for c, v in zip(header, fields):
+                try:
+                    cols[c].append(float(v))
+                except ValueError:
+                    raise ValueError(f"{path}: line {number}, column {c!r}: {v!r} is not a "
+                                     "number") from None
     return cols
