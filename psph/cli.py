@@ -98,6 +98,10 @@ def _parser() -> argparse.ArgumentParser:
     rs.add_argument("--end-time", type=_time,
                     help="override the end time (default: that of the run being resumed)")
     rs.add_argument("--out", help="output directory (default: the checkpoint's run directory)")
+    rs.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="change an output cadence (repeatable): scene.snapshot_interval, "
+                    "scene.statistics_every, checkpoint.every_steps, checkpoint.every_hours, "
+                    "checkpoint.keep")
     rs.add_argument("--quiet", action="store_true", help="no progress bar")
 
     c = sub.add_parser("compare", help="compare a 1D shock-tube snapshot with the exact solution")
@@ -327,7 +331,8 @@ def _resume(args) -> int:
     from psph.run import NothingToDo
     try:
         summary = resume_run(args.target, steps=args.steps, end_time=args.end_time,
-                             progress=not args.quiet, out_dir=args.out, comm=comm)
+                             progress=not args.quiet, out_dir=args.out, comm=comm,
+                             overrides=args.set)
     except NothingToDo as done:
         if comm is None or comm.Get_rank() == 0:
             print(f"psph: {done}")

@@ -186,7 +186,7 @@ def _check_initial_density(sim, out_dir, rank, stream) -> str:
 
 def resume_run(target: str, steps: int | None = None, end_time: float | None = None,
                progress: bool = True, out_dir: str | None = None, comm=None,
-               stream=None) -> RunSummary:
+               stream=None, overrides=()) -> RunSummary:
     """Continue a run from a checkpoint, bit for bit, on this communicator's rank count.
 
     Parameters
@@ -203,6 +203,12 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
     comm : mpi4py communicator, optional
         More than one rank: each rank reads a slab and the MPI domain
         decomposes the particles afresh.
+    overrides : iterable of str
+        ``section.key=value`` changes of the output cadences
+        (:data:`psph.scene.RESUME_KEYS`); the physics cannot change.  A new
+        snapshot interval counts from the checkpoint's time, and because the
+        steps land on output times the run is then no longer bitwise the
+        straight one.
     """
     stream = stream or sys.stderr
     size = 1 if comm is None else comm.Get_size()
@@ -236,7 +242,10 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
     if out_dir is None:
         d = os.path.dirname(os.path.abspath(path))
         out_dir = os.path.dirname(d) if os.path.basename(d) == "checkpoints" else d
-    scene = head.scene()
+    scene, changes = head.scene(), []
+    if overrides:
+        from psph.scene import resume_overrides
+        scene, changes = resume_overrides(head.scene_text, overrides, f"{path} [scene]")
     if size > 1:
         from psph.decomposition.domain import MPIDomain
         periodic = [a in scene.boundaries.periodic for a in ("x", "y", "z")]
@@ -266,6 +275,10 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
         # one a longer run writes here, so going further starts with the next one
         snaps.index += 1
         snaps.next_time = snaps._after(sim.time)
+    if snaps.interval != float(head.scene().scene.snapshot_interval) and not snaps.due(sim):
+        # a new cadence (resume --set) counts from now (a snapshot still due now is
+        # written first)
+        snaps.next_time = snaps._after(sim.time)
     stats = StatisticsMonitor(os.path.join(out_dir, "statistics.csv"),
                               scene.scene.statistics_every, rank, append=True)
     stats.restore(ck.handlers.get("statistics", {}), step=ck.step)
@@ -276,6 +289,8 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
         print(f"psph: resuming {scene.name!r} from {path} (step {ck.step}, t = {ck.time:.6g}, "
               f"{ck.n_total} particles, written on {ck.nranks} rank(s)) on {size} rank(s)",
               file=stream)
+        for line in changes:
+            print(f"psph: resume changes {line}", file=stream)
     summary = _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
     density = os.path.join(out_dir, DENSITY_FILE)
     if os.path.isfile(density):

@@ -209,6 +209,38 @@ SCHEMA = {
 
 SECTIONS = tuple(SCHEMA) + ("setup",)
 
+#: what ``psph resume --set`` may change: when outputs are written, never the physics
+#: (a resumed run continues the same equations; any other key needs a new run)
+RESUME_KEYS = ("scene.snapshot_interval", "scene.statistics_every", "checkpoint.every_steps",
+               "checkpoint.every_hours", "checkpoint.keep")
+
+
+def resume_overrides(scene_text: str, overrides, source: str):
+    """The checkpoint's scene with ``--set`` overrides of :data:`RESUME_KEYS` applied.
+
+    Returns ``(scene, changes)``, ``changes`` the ``key: old -> new`` lines.  Any
+    other key raises :class:`SceneError` naming it and the keys that are allowed.
+    """
+    raw = tomllib.loads(scene_text)
+    before = resolve(raw, source)
+    for text in overrides:
+        layer = parse_assignment(text)
+        section, = layer
+        key, = layer[section]
+        if f"{section}.{key}" not in RESUME_KEYS:
+            raise SceneError(f"psph resume --set {text!r}: only output cadences can change on "
+                             f"resume ({', '.join(RESUME_KEYS)}); a resumed run continues the "
+                             "same physics. To change anything else, start a new run with "
+                             "psph run")
+    after = resolve(raw, source, overrides=overrides)
+    changes = []
+    for name in RESUME_KEYS:
+        section, key = name.split(".")
+        old, new = before.to_dict()[section][key], after.to_dict()[section][key]
+        if old != new:
+            changes.append(f"{name}: {old!r} -> {new!r}")
+    return after, changes
+
 #: a scene whose snapshot_interval would write more snapshots than this is refused
 #: (1e5 files fill a directory listing and a quota long before the science needs them)
 MAX_SNAPSHOTS = 100_000

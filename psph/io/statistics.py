@@ -87,7 +87,8 @@ class StatisticsMonitor:
         self.last_step = d.get("last_step")
         self.p0 = np.asarray(d["p0"], dtype=float) if "p0" in d else None
         if step is not None and self.path and self.rank == 0 and os.path.exists(self.path):
-            truncate_statistics(self.path, step, self.every, self.last_step)
+            truncate_statistics(self.path, step, int(d.get("every", self.every)),
+                                self.last_step)
 
     def due(self, sim) -> bool:
         """Every ``every`` steps; with block steps, at the first synchronised state
