@@ -1,4 +1,4 @@
-"""Comparison of a 1D shock-tube snapshot with the exact Riemann solution.
+"""Comparison of a shock-tube snapshot (1D, or the 3D tube) with the exact Riemann solution.
 
 What ``psph compare SNAPSHOT`` prints and plots (docs/analysis.md): the L1
 errors of density, specific internal energy, pressure and velocity inside a
@@ -10,7 +10,10 @@ The L1 error of a quantity q is
 
 over the non-fixed particles with a <= x_i <= b; <|q_exact|> is the mean over
 a fine uniform grid across the window, so L1 is a relative error (0.01 means
-"1 % of the typical value").
+"1 % of the typical value").  For the 3D tube (``setup.kind = "shock_tube_3d"``,
+a periodic square cross-section of area A) the particle volumes m/rho are
+divided by A too, i.e. the norm is over the window's volume (b - a) A; its
+shock position is located on the density averaged over each lattice layer.
 """
 from __future__ import annotations
 
@@ -46,6 +49,8 @@ WINDOW_MARGIN = 0.05
 WALL_CLEARANCE_H = 10.0
 # Points of the uniform grid for the window means of |q_exact|.
 _MEAN_GRID = 100_001
+#: the setups the comparison knows, and their dimension
+TUBE_DIMENSION = {"shock_tube": 1, "shock_tube_3d": 3}
 
 _LABELS = {
     "density": r"density $\rho$",
@@ -58,7 +63,7 @@ _LABELS = {
 # -- scene -------------------------------------------------------------------
 
 def check_shock_tube(snap: Snapshot) -> dict:
-    """The scene of a 1D shock-tube snapshot, checked.
+    """The scene of a shock-tube snapshot (1D tube or 3D tube), checked.
 
     Returns
     -------
@@ -68,23 +73,24 @@ def check_shock_tube(snap: Snapshot) -> dict:
     Raises
     ------
     ValueError
-        If the snapshot has no scene, its setup.kind is not 'shock_tube', a
-        needed key is missing, or it is not one-dimensional.
+        If the snapshot has no scene, its setup.kind is not 'shock_tube' (1D)
+        or 'shock_tube_3d' (3D), or a needed key is missing.
     """
     scene = snap.scene
     if not scene:
         raise ValueError(f"snapshot {snap.path!r} carries no scene: cannot build the exact solution")
     kind = scene.get("setup", {}).get("kind")
-    if kind != "shock_tube":
+    if kind not in TUBE_DIMENSION:
         raise ValueError(
             f"snapshot {snap.path!r} has setup.kind = {kind!r}; the exact comparison "
-            "needs setup.kind = 'shock_tube'")
-    if snap.dimension != 1:
+            "needs setup.kind = 'shock_tube' (1D) or 'shock_tube_3d'")
+    if snap.dimension != TUBE_DIMENSION[kind]:
         raise ValueError(
-            f"snapshot {snap.path!r} has dimension {snap.dimension}; the shock-tube "
-            "comparison is one-dimensional")
+            f"snapshot {snap.path!r} has dimension {snap.dimension}; setup.kind = {kind!r} "
+            f"is {TUBE_DIMENSION[kind]}D")
     setup = scene["setup"]
-    for key in ("x_min", "x_max", "x_interface", "rho_left", "rho_right", "u_left", "u_right"):
+    needed = ("x_min", "x_max", "x_interface", "rho_left", "rho_right", "u_left", "u_right")
+    for key in needed + (("n_x", "n_cross") if kind == "shock_tube_3d" else ()):
         if key not in setup:
             raise ValueError(f"snapshot {snap.path!r}: scene has no setup.{key}")
     if "gamma" not in scene.get("eos", {}):
@@ -110,6 +116,22 @@ def exact_for_snapshot(snap: Snapshot) -> RiemannSolution:
 
 
 # -- particles ---------------------------------------------------------------
+
+def _walls(scene: dict) -> int:
+    """How many of the outermost particles at each end are the walls."""
+    s = scene["setup"]
+    if s["kind"] == "shock_tube_3d":
+        return int(s.get("n_wall", 0)) * int(s["n_cross"]) ** 2
+    return int(s.get("n_fixed", 0))
+
+
+def _cross_section(scene: dict) -> float:
+    """The area the particle volumes are spread over: 1 in 1D, the 3D tube's (n_cross dx)^2."""
+    s = scene["setup"]
+    if s["kind"] == "shock_tube_3d":
+        return (s["n_cross"] * (s["x_max"] - s["x_min"]) / s["n_x"]) ** 2
+    return 1.0
+
 
 def _moving_mask(snap: Snapshot, n_fixed: int) -> np.ndarray:
     """True for the particles that move (not wall particles).
@@ -142,6 +164,12 @@ def _wall_limits(snap: Snapshot) -> tuple[float, float]:
     scene = check_shock_tube(snap)
     s = scene["setup"]
     h = float(scene["kernel"]["h"])
+    if s["kind"] == "shock_tube_3d":
+        # walls are the first and last n_wall lattice layers
+        n_fixed = int(s.get("n_wall", 0))
+        dx_l = dx_r = (s["x_max"] - s["x_min"]) / s["n_x"]
+        return (s["x_min"] + WALL_CLEARANCE_H * h + n_fixed * dx_l,
+                s["x_max"] - WALL_CLEARANCE_H * h - n_fixed * dx_r)
     n_fixed = int(s.get("n_fixed", 0))
     x = snap.fields["position"][:, 0]
     m = snap.fields["mass"]
@@ -193,7 +221,7 @@ def l1_errors(snap: Snapshot, window=None, sol: RiemannSolution | None = None) -
     Parameters
     ----------
     snap : Snapshot
-        A 1D shock-tube snapshot.
+        A shock-tube snapshot (1D, or the 3D tube).
     window : (float, float), optional
         (a, b); default :func:`default_window`.
     sol : RiemannSolution, optional
@@ -211,11 +239,11 @@ def l1_errors(snap: Snapshot, window=None, sol: RiemannSolution | None = None) -
     a, b = default_window(snap, sol) if window is None else _check_window(window)
     gamma = float(scene["eos"]["gamma"])
     x = snap.fields["position"][:, 0]
-    sel = _moving_mask(snap, int(scene["setup"].get("n_fixed", 0))) & (x >= a) & (x <= b)
+    sel = _moving_mask(snap, _walls(scene)) & (x >= a) & (x <= b)
     n = int(np.count_nonzero(sel))
     if n == 0:
         raise ValueError(f"no moving particle lies in the window [{a:.6g}, {b:.6g}]")
-    volume = snap.fields["mass"][sel] / snap.fields["density"][sel]
+    volume = snap.fields["mass"][sel] / snap.fields["density"][sel] / _cross_section(scene)
     exact_at = dict(zip(("density", "velocity", "pressure", "internal_energy"),
                         sol.sample(x[sel], snap.time)))
     exact_grid = dict(zip(("density", "velocity", "pressure", "internal_energy"),
@@ -249,9 +277,11 @@ def measured_shock_position(snap: Snapshot, sol: RiemannSolution | None = None) 
     if sol.right_wave != "shock":
         raise ValueError("the exact solution has no right shock (the right wave is a rarefaction)")
     threshold = 0.5 * (sol.rho_r + sol.rho_star_r)
-    moving = _moving_mask(snap, int(scene["setup"].get("n_fixed", 0)))
+    moving = _moving_mask(snap, _walls(scene))
     x = snap.fields["position"][moving, 0]
     rho = snap.fields["density"][moving]
+    if scene["setup"]["kind"] == "shock_tube_3d":
+        x, rho = _layer_profile(scene["setup"], x, rho)
     order = np.argsort(x, kind="stable")
     x, rho = x[order], rho[order]
     above = np.flatnonzero(rho > threshold)
@@ -262,6 +292,14 @@ def measured_shock_position(snap: Snapshot, sol: RiemannSolution | None = None) 
         return float(x[i])
     frac = (rho[i] - threshold) / (rho[i] - rho[i + 1])
     return float(x[i] + frac * (x[i + 1] - x[i]))
+
+
+def _layer_profile(setup: dict, x, rho):
+    """Mean x and density of the particles in each lattice layer (bins of width dx)."""
+    dx = (setup["x_max"] - setup["x_min"]) / setup["n_x"]
+    layer = np.floor((x - setup["x_min"]) / dx).astype(np.int64)
+    used, inverse, count = np.unique(layer, return_inverse=True, return_counts=True)
+    return (np.bincount(inverse, weights=x) / count, np.bincount(inverse, weights=rho) / count)
 
 
 def shock_summary(snap: Snapshot, sol: RiemannSolution | None = None) -> dict | None:
@@ -332,7 +370,7 @@ def compare_plot(snap: Snapshot, png_path, sol: RiemannSolution | None = None,
     gamma = float(scene["eos"]["gamma"])
     s = scene["setup"]
     x = snap.fields["position"][:, 0]
-    moving = _moving_mask(snap, int(s.get("n_fixed", 0)))
+    moving = _moving_mask(snap, _walls(scene))
     lo, hi = min(s["x_min"], x.min()), max(s["x_max"], x.max())
     # Nodes just either side of each wave keep the exact jumps vertical.
     waves = np.array(list(sol.wave_positions(snap.time).values()))
@@ -383,15 +421,18 @@ def format_report(snap: Snapshot, errors: dict, shock: dict | None) -> str:
     name, kernel = _describe(snap)
     h = float(scene["kernel"]["h"])
     a, b = errors["window"]
-    n_moving = int(np.count_nonzero(_moving_mask(snap, int(scene["setup"].get("n_fixed", 0)))))
+    n_moving = int(np.count_nonzero(_moving_mask(snap, _walls(scene))))
+    norm = ("window length" if scene["setup"]["kind"] == "shock_tube"
+            else "window volume")
     lines = [
         f"snapshot   {snap.path}",
-        f"scene      {name}  (shock_tube, gamma = {float(scene['eos']['gamma']):.6g})",
+        f"scene      {name}  ({scene['setup']['kind']}, gamma = "
+        f"{float(scene['eos']['gamma']):.6g})",
         f"kernel     {kernel}, h = {h:.6g}",
         f"time       t = {snap.time:.6g}  (step {snap.step})",
         f"particles  {snap.n_particles} ({n_moving} moving), {errors['n_particles']} in the window",
         f"window     [{a:.6g}, {b:.6g}]  (length {b - a:.6g})",
-        "L1 errors  sum (m/rho)|q - q_exact| / (window length * mean |q_exact|)",
+        f"L1 errors  sum (m/rho)|q - q_exact| / ({norm} * mean |q_exact|)",
     ]
     lines += [f"  {q:<16s} {errors[q]:.4e}" for q in QUANTITIES]
     if shock is None:
