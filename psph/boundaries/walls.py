@@ -7,6 +7,8 @@ energy budget.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -15,3 +17,18 @@ def wall_impulse(store, dt_half: float) -> np.ndarray:
     fixed = store["fixed"]
     m = store["mass"][fixed]
     return (m[:, None] * store["acceleration"][fixed]).sum(axis=0) * dt_half
+
+
+def thin_wall_error(key: str, rows: int, spacing: float, h: float):
+    """Error text when ``rows`` layers of wall particles ``spacing`` apart are thinner than
+    2 h, else None; ``key`` is the setup key that sets the layers.
+
+    Gas pushed against a wall thinner than 2 h leaks through it (measured on the 1D
+    tube, 501 particles: a particle behind the wall at 1.25 h thick with the Gaussian,
+    at 1 h with the cubic spline; no leak at 2 h with either).
+    """
+    if rows * spacing >= 2.0 * h * (1 - 1e-9):
+        return None
+    return (f"{key} = {rows} makes walls {rows * spacing:g} thick, less than "
+            f"2 h = {2.0 * h:g}: gas leaks through them; set {key} >= "
+            f"{math.ceil(2.0 * h / spacing * (1 - 1e-9))} or lower kernel.h")

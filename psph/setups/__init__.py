@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from psph.setups import empty, lattice, point_explosion, ring, shock_tube, shock_tube_3d
+from psph.setups import (empty, freeedge_box, lattice, point_explosion, ring, shock_tube,
+                         shock_tube_3d)
 
 SETUPS = {
     "shock_tube": shock_tube,
@@ -20,6 +21,7 @@ SETUPS = {
     "ring": ring,
     "empty": empty,
     "point_explosion": point_explosion,
+    "freeedge_box": freeedge_box,
 }
 
 

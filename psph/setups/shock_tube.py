@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-import math
-
+from psph.boundaries.walls import thin_wall_error
 from psph.scene import NUMBER, Key, non_negative, positive
 
 #: the two gas states at rest, shared with the 3D tube
@@ -59,14 +58,8 @@ def check(d: dict):
     if s["n_particles"] < 2 * s["n_fixed"] + 4:
         return f"n_particles = {s['n_particles']} leaves fewer than 4 moving particles"
     dx = (s["x_max"] - s["x_min"]) / (s["n_particles"] - 1)
-    h = d["kernel"]["h"]
-    if s["n_fixed"] and s["n_fixed"] * dx < 2.0 * h * (1 - 1e-9):
-        # gas pushed against a wall thinner than 2 h leaks through it (measured, 501
-        # particles: a particle behind the wall at 1.25 h thick with the Gaussian, at
-        # 1 h with the cubic spline; no leak at 2 h with either)
-        return (f"n_fixed = {s['n_fixed']} makes walls {s['n_fixed'] * dx:g} thick, less than "
-                f"2 h = {2.0 * h:g}: gas leaks through them; set n_fixed >= "
-                f"{math.ceil(2.0 * h / dx * (1 - 1e-9))} or lower kernel.h")
+    if s["n_fixed"]:
+        return thin_wall_error("n_fixed", s["n_fixed"], dx, d["kernel"]["h"])
     return None
 
 
