@@ -9,6 +9,8 @@
   surface-density map (``psph plot``)
 - :mod:`psph.analysis.ring`: the viscous spreading ring (B4, eq. B1), its
   Sigma(r) measurement and L1 error
+- :mod:`psph.analysis.freeedge`: the free-edge box (B3), the drift of the mean
+  specific total energy and the height of the free front against time
 """
 from psph.analysis.riemann import RiemannSolution
 
