@@ -133,12 +133,25 @@ def _finished_same(run_dir, test, scheme, quick, end_time):
     return True
 
 
+def _logged_wall(run_dir):
+    """The stepping time a finished run printed ("N steps in X s"), NaN if not found."""
+    try:
+        with open(run_dir + ".log") as f:
+            for line in f:
+                words = line.split()
+                if len(words) > 4 and words[1:3] == ["steps", "in"]:
+                    return float(words[3])
+    except (OSError, ValueError):
+        pass
+    return float("nan")
+
+
 def run_one(test, scheme, quick, ranks, runs, rerun, end_time=None):
     """Run (or reuse) one test with one scheme; returns (run_dir, status, wall seconds)."""
     path, _ = TESTS[test]
     run_dir = os.path.join(runs, f"{test}_{scheme}" + ("_quick" if quick else ""))
     if not rerun and _finished_same(run_dir, test, scheme, quick, end_time):
-        return run_dir, "reused", float("nan")
+        return run_dir, "reused", _logged_wall(run_dir)
     cmd = [sys.executable, "-m", "psph.cli", "run", os.path.join(ROOT, path), "--out", run_dir,
            "--overwrite", "--quiet", *_scene_args(test, scheme, quick)]
     if end_time is not None:
@@ -171,9 +184,18 @@ def _last_snapshot(run_dir):
 
 
 def shock_tube_row(test, scheme, run_dir, quick):
+    from psph.io.snapshot import read_snapshot
+
     png = _image(f"{test}_{scheme}", quick)
-    _, err = shocktube.compare_snapshot(_last_snapshot(run_dir), png_path=png)
-    shock = err.get("shock") or {}
+    # psph compare's pieces, so that the plot's title can name the scheme
+    snap = read_snapshot(_last_snapshot(run_dir))
+    sol = shocktube.exact_for_snapshot(snap)
+    window = shocktube.default_window(snap, sol)
+    err = shocktube.l1_errors(snap, window, sol)
+    shock = shocktube.shock_summary(snap, sol) or {}
+    shocktube.compare_plot(snap, png, sol=sol, window=window, errors=err,
+                           title=f"{test}: {TESTS[test][1]}   scheme {scheme}   "
+                                 f"t = {snap.time:.6g}" + ("   (quick)" if quick else ""))
     return {"L1_density": err["density"], "L1_internal_energy": err["internal_energy"],
             "L1_pressure": err["pressure"], "L1_velocity": err["velocity"],
             "shock_offset_h": shock.get("offset_h", float("nan")), "plot": _rel(png)}
@@ -230,20 +252,36 @@ def box_plots(box_runs, quick):
 
     from psph.io.snapshot import read_snapshot
 
+    # the particles at the first output after t = 0 and at the end (the paper's Fig. B4
+    # shows the front at three times)
     n = len(box_runs)
-    fig = Figure(figsize=(3.6 * n, 6.5), layout="constrained")
+    fig = Figure(figsize=(3.6 * n, 10), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = np.atleast_1d(fig.subplots(1, n, sharey=True))
-    for ax, (scheme, run_dir) in zip(axes, box_runs.items()):
-        snap = read_snapshot(_last_snapshot(run_dir))
-        fixed = np.asarray(snap["fixed"], dtype=bool)
-        x, y = snap["position"][:, 0], snap["position"][:, 1]
-        ax.plot(x[~fixed], y[~fixed], ",", color="tab:blue")
-        ax.plot(x[fixed], y[fixed], ",", color="0.5")
-        ax.axhline(freeedge.front_height(snap), color="tab:red", lw=0.8)
-        ax.set_title(f"{scheme}, T = {snap.time:.4g}", fontsize=9)
-        ax.set_xlabel("x")
-    axes[0].set_ylabel("y")
+    axes = np.asarray(fig.subplots(2, n, squeeze=False))
+    for col, (scheme, run_dir) in enumerate(box_runs.items()):
+        paths = freeedge.snapshot_paths(run_dir)
+        for row, path in enumerate((paths[min(1, len(paths) - 1)], paths[-1])):
+            ax = axes[row, col]
+            snap = read_snapshot(path)
+            fixed = np.asarray(snap["fixed"], dtype=bool)
+            x, y = snap["position"][:, 0], snap["position"][:, 1]
+            ax.plot(x[~fixed], y[~fixed], ",", color="tab:blue")
+            ax.plot(x[fixed], y[fixed], ",", color="0.5")
+            ax.axhline(freeedge.front_height(snap), color="tab:red", lw=0.8,
+                       label="front (99th percentile)")
+            ax.set_title(f"{scheme}, T = {snap.time:.4g}", fontsize=9)
+            ax.set_xlabel("x")
+            if col == 0:
+                ax.set_ylabel("y")
+                ax.legend(fontsize=7, loc="lower right")
+    for row in range(2):
+        lo = min(a.get_ylim()[0] for a in axes[row])
+        hi = max(a.get_ylim()[1] for a in axes[row])
+        xlo = min(a.get_xlim()[0] for a in axes[row])
+        xhi = max(a.get_xlim()[1] for a in axes[row])
+        for a in axes[row]:
+            a.set_ylim(lo, hi)
+            a.set_xlim(xlo, xhi)
     png = _image("box_particles", quick)
     fig.savefig(png, dpi=110)
     out.append(png)
