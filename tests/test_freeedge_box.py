@@ -127,7 +127,8 @@ def quick_runs(tmp_path_factory):
     for scheme in QUICK:
         d = tmp_path_factory.mktemp(f"box_{scheme}")
         scene = load_scene(SCENE, "quick", [f"kernel.scheme={scheme}"])
-        run_scene(scene, str(d / "run"), progress=False, stream=open(os.devnull, "w"))
+        with open(os.devnull, "w") as quiet:
+            run_scene(scene, str(d / "run"), progress=False, stream=quiet)
         out[scheme] = (scene, d / "run")
     return out
 
@@ -186,3 +187,15 @@ def test_quick_box_is_bitwise_the_same_on_1_and_2_ranks(tmp_path):
     order1, order2 = np.argsort(one["ids"]), np.argsort(two["ids"])
     for name in ("ids", "position", "velocity", "density", "internal_energy", "fixed"):
         assert np.array_equal(one[name][order1], two[name][order2]), name
+
+
+def test_analysis_of_a_directory_that_is_not_a_run_says_so(tmp_path):
+    # given an empty directory
+    with pytest.raises(FileNotFoundError, match="statistics file .* not found"):
+        box_summary(tmp_path)
+    # and one with statistics but no snapshots
+    (tmp_path / "statistics.csv").write_text("step,time,mass,total,potential\n")
+    with pytest.raises(ValueError, match="has no statistics lines"):
+        box_summary(tmp_path)
+    with pytest.raises(ValueError, match="no snapshot_\\*.h5 in"):
+        front_history(tmp_path)
