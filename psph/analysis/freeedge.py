@@ -26,7 +26,7 @@ from psph.io.snapshot import read_snapshot
 from psph.io.statistics import read_statistics
 
 __all__ = ["FRONT_PERCENTILE", "energy_history", "front_height", "front_history",
-           "fixed_particles", "box_summary"]
+           "fixed_particles", "box_summary", "snapshot_paths"]
 
 #: the front is this percentile of the gas particles' heights
 FRONT_PERCENTILE = 99.0
