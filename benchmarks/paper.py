@@ -149,7 +149,8 @@ def _logged_wall(run_dir):
 def run_one(test, scheme, quick, ranks, runs, rerun, end_time=None):
     """Run (or reuse) one test with one scheme; returns (run_dir, status, wall seconds)."""
     path, _ = TESTS[test]
-    run_dir = os.path.join(runs, f"{test}_{scheme}" + ("_quick" if quick else ""))
+    run_dir = os.path.join(runs, f"{test}_{scheme}" + ("_quick" if quick else "")
+                           + (f"_T{end_time:g}" if end_time is not None else ""))
     if not rerun and _finished_same(run_dir, test, scheme, quick, end_time):
         return run_dir, "reused", _logged_wall(run_dir)
     cmd = [sys.executable, "-m", "psph.cli", "run", os.path.join(ROOT, path), "--out", run_dir,
