@@ -101,6 +101,7 @@ def test_taller_side_walls_extend_only_the_side_columns():
     ({"wall_rows": 1}, {}, "wall_rows = 1 makes walls 0.2 thick, less than 2 h = 0.4"),
     ({"wall_rows": 12}, {}, "leaves fewer than 2 columns of gas"),
     ({"wall_height": 3.0}, {}, "wall_height = 3.0 is below the box side"),
+    ({"wall_height": 5000.0}, {}, "rows of side wall above the box (more than 10000)"),
     ({"spacing": -0.1}, {}, "spacing = -0.1: must be > 0"),
     ({"wall_rows": 2.5}, {}, "wall_rows = 2.5 (float): expected an integer"),
     ({"height": 3.0}, {}, "unknown key 'height'"),

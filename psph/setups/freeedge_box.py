@@ -100,6 +100,10 @@ def check(d: dict):
                 f"columns of gas: lower wall_rows or spacing")
     if n - s["wall_rows"] + 1 < 2:
         return f"wall_rows = {s['wall_rows']} leaves fewer than 2 rows of gas above the bottom wall"
+    if (s["wall_height"] - s["length"]) / s["spacing"] > MAX_PER_AXIS:
+        return (f"wall_height = {s['wall_height']!r} adds "
+                f"{(s['wall_height'] - s['length']) / s['spacing']:.6g} rows of side wall "
+                f"above the box (more than {MAX_PER_AXIS}): lower wall_height or raise spacing")
     if s["wall_height"] and s["wall_height"] < s["length"]:
         return (f"wall_height = {s['wall_height']!r} is below the box side length = "
                 f"{s['length']!r}: the side walls must reach at least the top of the gas "
