@@ -191,10 +191,11 @@ def ghost_exchange_plan(comm, tree: OrbTree, positions, cutoff, periodic_lengths
     if x.ndim != 2 or x.shape[1] != d:
         raise ValueError(f"positions must have shape (n, {d}), got {x.shape}")
     periods = _periods(periodic_lengths, d, cutoff)
+    regions = owned_regions(tree, periods)
     indices, shifts = [], []
     counts = np.zeros(size, dtype=np.int64)
-    for dest in _reachable_boxes(tree, x, float(cutoff), periods):
-        idx, shift = ghost_candidates(x, tree.boxes[dest, 0], tree.boxes[dest, 1], cutoff,
+    for dest in _reachable_boxes(regions, x, float(cutoff), periods):
+        idx, shift = ghost_candidates(x, regions[dest, 0], regions[dest, 1], cutoff,
                                       periods, exclude_inside=False)
         if dest == rank:
             keep = np.any(shift != 0.0, axis=1)
@@ -309,19 +310,41 @@ def _displacements(counts):
     return np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int64)
 
 
-def _reachable_boxes(tree, x, cutoff, periods):
-    """Ranks whose box may be within cutoff of some local particle image."""
+def owned_regions(tree, periods) -> np.ndarray:
+    """Each rank's box with its faces on the domain's non-periodic boundary opened to infinity.
+
+    :meth:`OrbTree.owner` gives a particle outside the domain (gas that flew
+    past the setup's bounding box) to the box it clamps onto, so what rank r
+    owns is its box extended outwards across every face that lies on the
+    domain's boundary.  Ghosts must be chosen by the distance to that region:
+    by the distance to the closed box, two particles outside the domain on
+    either side of a cut, closer than the cutoff, would not see each other.
+    Periodic axes stay closed (their particles are wrapped into the domain).
+    Shape (nranks, 2, d), like ``tree.boxes``.
+    """
+    regions = np.array(tree.boxes, dtype=np.float64)
+    for a in range(tree.ndim):
+        if periods[a] != 0.0:
+            continue
+        regions[regions[:, 0, a] == tree.domain_lo[a], 0, a] = -np.inf
+        regions[regions[:, 1, a] == tree.domain_hi[a], 1, a] = np.inf
+    return regions
+
+
+def _reachable_boxes(regions, x, cutoff, periods):
+    """Ranks whose region may be within cutoff of some local particle image."""
+    nranks = regions.shape[0]
     if x.shape[0] == 0:
         return np.empty(0, dtype=np.int64)
     plo, phi = x.min(axis=0), x.max(axis=0)
-    blo, bhi = tree.boxes[:, 0], tree.boxes[:, 1]
-    gap2 = np.zeros(tree.nranks)
-    for a in range(tree.ndim):
+    blo, bhi = regions[:, 0], regions[:, 1]
+    gap2 = np.zeros(nranks)
+    for a in range(regions.shape[2]):
         shifts = (0.0,) if periods[a] == 0.0 else (-periods[a], 0.0, periods[a])
-        best = np.full(tree.nranks, np.inf)
+        best = np.full(nranks, np.inf)
         for s in shifts:
             gap = np.maximum.reduce([blo[:, a] - (phi[a] + s), (plo[a] + s) - bhi[:, a],
-                                     np.zeros(tree.nranks)])
+                                     np.zeros(nranks)])
             best = np.minimum(best, gap * gap)
         gap2 += best
     return np.flatnonzero(gap2 < cutoff * cutoff)
