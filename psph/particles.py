@@ -41,6 +41,8 @@ FIELD_TYPES = {
     "dt_limit": (np.float64, 1),
     "neighbour_level": (np.int64, 1),
     "density_rate": (np.float64, 1),
+    # adaptive h, grad-h form (psph.physics.asph): Omega_i of eq. A22
+    "omega": (np.float64, 1),
 }
 
 #: fields every run has

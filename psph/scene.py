@@ -68,14 +68,27 @@ NUMBER = (int, float)
 #: gasper_paper: GASPHER exactly as the paper prints it, j = i excluded (eq. A10,
 #:   i != j) and eq. 8's 1D factor 2/(sqrt(pi) h) (densities twice the physical
 #:   ones in 1D, same dynamics as "unit").
+#: asph: adaptive SPH, the cubic spline with h_i from rho_i h_i^d = m_i eta^d (eq. A14/A17)
+#:   and the symmetrised kernel W_ij = (W(h_i) + W(h_j)) / 2 (eq. A19);
+#: asph_gradh: the same h, with the conservative grad-h force (eq. A22).
 SCHEMES = {
-    "sph": {"type": "cubic", "self_term": "include", "normalisation": "unit"},
-    "gasper": {"type": "gasper", "self_term": "volume", "normalisation": "unit"},
-    "gasper_paper": {"type": "gasper", "self_term": "exclude", "normalisation": "printed"},
+    "sph": {"type": "cubic", "self_term": "include", "normalisation": "unit",
+            "smoothing": "constant"},
+    "asph": {"type": "cubic", "self_term": "include", "normalisation": "unit",
+             "smoothing": "adaptive", "adaptive_form": "symmetrised"},
+    "asph_gradh": {"type": "cubic", "self_term": "include", "normalisation": "unit",
+                   "smoothing": "adaptive", "adaptive_form": "grad_h"},
+    "gasper": {"type": "gasper", "self_term": "volume", "normalisation": "unit",
+               "smoothing": "constant"},
+    "gasper_paper": {"type": "gasper", "self_term": "exclude", "normalisation": "printed",
+                     "smoothing": "constant"},
 }
 
 #: the [kernel] keys a scheme sets
-SCHEME_KEYS = ("type", "self_term", "normalisation")
+SCHEME_KEYS = ("type", "self_term", "normalisation", "smoothing", "adaptive_form")
+
+#: kernels adaptive h accepts: the compact ones (their support is a fixed multiple of h)
+ADAPTIVE_KERNELS = ("cubic", "quintic", "wendland_c2", "wendland_c4")
 
 SCHEMA = {
     "scene": {
@@ -89,10 +102,26 @@ SCHEMA = {
     },
     "kernel": {
         "scheme": Key(str, "none", choices=("none",) + tuple(SCHEMES),
-                      doc="sets type, self_term and normalisation together (SCHEMES); "
+                      doc="sets type, self_term, normalisation, smoothing and "
+                          "adaptive_form together (SCHEMES); "
                           "keys given beside it override it; none: the keys alone"),
         "type": Key(str, "gasper", choices=tuple(KERNELS)),
-        "h": Key(NUMBER, check=positive, doc="smoothing length (constant for SPH and GASPHER)"),
+        "h": Key(NUMBER, check=positive,
+                 doc="smoothing length (constant for SPH and GASPHER; the starting guess "
+                     "with smoothing = 'adaptive')"),
+        "smoothing": Key(str, "constant", choices=("constant", "adaptive"),
+                         doc="constant h, or adaptive h_i from rho_i h_i^d = m_i eta^d "
+                             "(eq. A14/A17; compact kernels only)"),
+        "eta": Key(NUMBER, 1.2, positive,
+                   doc="adaptive h: h_i = eta (m_i / rho_i)^(1/d), h in units of the "
+                       "particle's own spacing"),
+        "h_tolerance": Key(NUMBER, 1e-8, in_range(0.0, 1e-2, lo_open=True),
+                           doc="adaptive h: the Newton solve stops when |dh| <= h_tolerance h"),
+        "h_iterations": Key(int, 100, in_range(1, 10_000),
+                            doc="adaptive h: iterations of the solve before the run stops"),
+        "adaptive_form": Key(str, "symmetrised", choices=("symmetrised", "grad_h"),
+                             doc="adaptive h: symmetrised kernel (eq. A19) or the grad-h "
+                                 "force (eq. A22)"),
         "cutoff": Key(NUMBER, 4.0, in_range(1.0, 20.0, lo_open=True),
                       doc="truncation radius l in units of h (Gaussian, GASPHER; the compact "
                           "kernels have their own support: cubic, Wendland 2, quintic 3)"),
@@ -408,8 +437,38 @@ def _apply_scheme(kernel: dict, given: dict, source: str) -> None:
                          "term, or drop self_term")
 
 
+def _adaptive_checks(d: dict, source: str) -> None:
+    """Adaptive h: a compact kernel with its self term, eta above the self-term floor,
+    one global time step."""
+    k = d["kernel"]
+    if k["smoothing"] != "adaptive":
+        return
+    dim = d["scene"]["dimension"]
+    if k["type"] not in ADAPTIVE_KERNELS:
+        raise SceneError(f"{source}: [kernel] smoothing = 'adaptive' with type = "
+                         f"{k['type']!r}: adaptive h needs a compact kernel, one of "
+                         f"{', '.join(map(repr, ADAPTIVE_KERNELS))} (scheme = 'asph' sets "
+                         "the cubic spline)")
+    if k["self_term"] not in ("auto", "include"):
+        raise SceneError(f"{source}: [kernel] smoothing = 'adaptive' with self_term = "
+                         f"{k['self_term']!r}: rho h^d = m eta^d is solved with the self "
+                         "term included; use self_term = 'auto' or 'include'")
+    w0 = float(KERNELS[k["type"]](dim).w(np.zeros(1), 1.0)[0])
+    eta_min = w0 ** (1.0 / dim)
+    if not k["eta"] > eta_min:
+        raise SceneError(f"{source}: [kernel] eta = {k['eta']!r}: with kernel {k['type']!r} "
+                         f"in {dim}D eta must exceed {eta_min:.4g} (below it the self term "
+                         "alone holds rho h^d > m eta^d and h has no solution); about 1.2 is "
+                         "usual")
+    if d["time"]["block_steps"]:
+        raise SceneError(f"{source}: [kernel] smoothing = 'adaptive' with [time] block_steps "
+                         "= true: adaptive h runs with one global time step; set "
+                         "time.block_steps = false")
+
+
 def _cross_checks(d: dict, source: str) -> None:
     dim = d["scene"]["dimension"]
+    _adaptive_checks(d, source)
     axes = ("x", "y", "z")[:dim]
     for a in d["boundaries"]["periodic"]:
         if a not in axes:

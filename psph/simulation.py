@@ -26,6 +26,9 @@ from psph.blocksteps import FIELDS as BLOCK_FIELDS, BlockClock
 from psph.kernels import get_kernel
 from psph.neighbours import GridTooLarge, build_cell_grid
 from psph.particles import ParticleStore
+from psph.physics.asph import FORMS as ADAPTIVE_FORMS, GRAD_H, OUTGREW, NOT_CONVERGED
+from psph.physics.asph import (density_symmetrised, hydro_forces_variable_h, omega_grad_h,
+                               solve_smoothing_lengths)
 from psph.physics.density import density_sum, volume_self_term
 from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
 from psph.physics.hydro import AV_FORMS, hydro_forces
@@ -41,6 +44,13 @@ def _fmt(v) -> str:
 #: (:meth:`Simulation._check_sampling`): the paper's cubic tube at h = dx has 0.67,
 #: the Gaussian at h = 0.5 dx, which runs to a wrong answer, 0.96
 SELF_SHARE_MAX = 0.9
+
+#: adaptive h: the neighbour search reaches this factor beyond the largest support
+#: (h changes within a step); a particle whose h outgrows it widens the search by
+#: WIDEN_FACTOR and the solve is redone, at most WIDEN_MAX times per evaluation
+H_HEADROOM = 1.25
+WIDEN_FACTOR = 2.0
+WIDEN_MAX = 6
 
 
 class SimulationError(RuntimeError):
@@ -69,6 +79,12 @@ class Physics:
     isolated_ballistic: bool = False
     min_neighbours: int = 1
     dt_min: float = 0.0
+    #: adaptive h (ASPH, psph.physics.asph): rho h^d = m eta^d solved each evaluation
+    adaptive: bool = False
+    eta: float = 1.2
+    h_tolerance: float = 1e-8
+    h_iterations: int = 100
+    adaptive_form: int = 0
 
     @classmethod
     def from_scene(cls, scene):
@@ -94,6 +110,11 @@ class Physics:
             isolated_ballistic=scene.physics.isolated_particles == "ballistic",
             min_neighbours=k.min_neighbours,
             dt_min=scene.time.dt_min,
+            adaptive=k.smoothing == "adaptive",
+            eta=k.eta,
+            h_tolerance=k.h_tolerance,
+            h_iterations=k.h_iterations,
+            adaptive_form=ADAPTIVE_FORMS[k.adaptive_form],
         )
 
 
@@ -264,34 +285,57 @@ class Simulation:
         if self.block is not None:
             owned["time_level"] = s["time_level"]
             owned["tick_start"] = s["tick_start"]
-        ghosts = self.domain.ghost_import(owned, self.cutoff)
-        ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned}
-        try:
-            grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
-                                   ph.cells_per_cutoff)
-        except GridTooLarge as exc:
-            spacing = exc.extent / max(s.n, 1) ** (1.0 / self.dim)
-            raise SimulationError(
-                f"kernel.h = {self.scene.kernel.h:g} is far below the mean particle spacing "
-                f"{spacing:.3g}: {exc}; set kernel.h to 1-2 particle spacings") from None
-        srt = {key: np.ascontiguousarray(v[grid.order]) for key, v in ext.items()}
-        inv = np.empty_like(grid.order)
-        inv[grid.order] = np.arange(grid.order.size)
-        where = inv[: s.n]
-        perm = np.argsort(where, kind="stable")
+        if ph.adaptive:
+            if active is not None:
+                raise SimulationError("adaptive h does not run with block time steps")
+            # the search must reach the largest support: h_max of the last solve (global)
+            self.cutoff = self.domain.max(
+                k.support * float(np.max(s["smoothing_length"])) if s.n else 0.0) * H_HEADROOM
+        for widen in range(WIDEN_MAX + 1):
+            ghosts, grid, srt, where, perm = self._neighbour_set(owned)
+            if not ph.adaptive:
+                break
+            solved = solve_smoothing_lengths(
+                where[perm], srt["position"], srt["mass"], srt["smoothing_length"],
+                grid.cell_coord, grid.cell_start, grid.dims, grid.offsets, k.code, k.dim,
+                k.norm, k.support, self.cutoff, ph.eta, ph.h_tolerance, ph.h_iterations)
+            status = solved[4]
+            if not self.domain.max(float(np.any(status == OUTGREW))):
+                break
+            if widen == WIDEN_MAX:
+                self._h_failure(solved, perm, OUTGREW)
+            self.cutoff *= WIDEN_FACTOR
         if active is not None:
             # block steps: only the active particles (and those the limiter wakes)
             active = self.block.activate(self, srt, grid, where, active, self.cutoff)
             perm = perm[active[perm]]
-        ctx = PassContext(k, where[perm], perm, grid.order, srt["position"], srt["velocity"],
+        targets = where[perm]
+        if ph.adaptive:
+            if np.any(status == NOT_CONVERGED):
+                self._h_failure(solved, perm, NOT_CONVERGED)
+            h_new, rho, drho_dh, nngb = solved[:4]
+            s["smoothing_length"][perm] = h_new
+            h_ghosts = self.domain.ghost_update({"h": s["smoothing_length"]})["h"]
+            srt["smoothing_length"] = np.ascontiguousarray(
+                np.concatenate((s["smoothing_length"], h_ghosts))[grid.order])
+        ctx = PassContext(k, targets, perm, grid.order, srt["position"], srt["velocity"],
                           srt["mass"], srt["smoothing_length"], grid.cell_coord,
                           grid.cell_start, grid.dims, grid.offsets)
-        targets = ctx.targets
 
         self.hydro.count("density")
-        rho, nngb = density_sum(targets, srt["position"], srt["mass"], srt["smoothing_length"],
-                                grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
-                                k.code, k.dim, k.norm, k.support, k.self_term)
+        if not ph.adaptive:
+            rho, nngb = density_sum(targets, srt["position"], srt["mass"],
+                                    srt["smoothing_length"], grid.cell_coord, grid.cell_start,
+                                    grid.dims, grid.offsets, k.code, k.dim, k.norm, k.support,
+                                    k.self_term)
+        elif ph.adaptive_form == GRAD_H:
+            # the gather density of the solve (eq. A10 at h_i), and Omega_i (eq. A22-A23)
+            s["omega"][perm] = omega_grad_h(h_new, rho, drho_dh, self.dim)
+        else:
+            rho = density_symmetrised(targets, srt["position"], srt["mass"],
+                                      srt["smoothing_length"], grid.cell_coord, grid.cell_start,
+                                      grid.dims, grid.offsets, k.code, k.dim, k.norm, k.support,
+                                      self.cutoff)
         if ph.volume_self_term:
             h_t = srt["smoothing_length"][targets]
             rho = volume_self_term(rho, srt["mass"][targets], h_t, self.dim)
@@ -306,6 +350,9 @@ class Simulation:
 
         pres = s["pressure"] if ph.pressure else np.zeros(s.n)
         carried = {"density": s["density"], "pressure": pres, "sound_speed": s["sound_speed"]}
+        gradh = ph.adaptive and ph.adaptive_form == GRAD_H
+        if gradh:
+            carried["omega"] = s["omega"]
         for t in self._pass["force"]:
             carried.update({f: s[f] for f in t.ghost_fields})
         second = self.domain.ghost_update(carried)
@@ -313,10 +360,19 @@ class Simulation:
         p_s = np.concatenate((pres, second["pressure"]))[grid.order]
         c_s = np.concatenate((s["sound_speed"], second["sound_speed"]))[grid.order]
         self.hydro.count("force")
-        acc_t, dudt_t, vsig = hydro_forces(
-            targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
-            rho_s, p_s, c_s, grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
-            k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta, ph.xi)
+        if ph.adaptive:
+            omega_s = np.concatenate((s["omega"], second["omega"]))[grid.order] if gradh \
+                else rho_s
+            acc_t, dudt_t, vsig = hydro_forces_variable_h(
+                targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
+                rho_s, p_s, c_s, omega_s, grid.cell_coord, grid.cell_start, grid.dims,
+                grid.offsets, k.code, k.dim, k.norm, k.support, self.cutoff,
+                ph.adaptive_form, ph.av, ph.alpha, ph.beta, ph.xi)
+        else:
+            acc_t, dudt_t, vsig = hydro_forces(
+                targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
+                rho_s, p_s, c_s, grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
+                k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta, ph.xi)
         acc = np.empty((s.n, 3))
         acc[perm] = acc_t
         du_dt[perm] += dudt_t
@@ -338,6 +394,50 @@ class Simulation:
         if self.block is not None:
             self._block_limits(ctx, srt)
         return active
+
+    def _neighbour_set(self, owned):
+        """Ghost exchange 1 and the cell grid at ``self.cutoff``: (ghosts, grid, srt, where,
+        perm), ``srt`` the owned-then-ghost fields in the grid's order, ``where`` the sorted
+        rows of the owned particles and ``perm`` the owned rows in sorted order."""
+        s = self.store
+        ghosts = self.domain.ghost_import(owned, self.cutoff)
+        ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned}
+        try:
+            grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
+                                   self.physics.cells_per_cutoff)
+        except GridTooLarge as exc:
+            spacing = exc.extent / max(s.n, 1) ** (1.0 / self.dim)
+            raise SimulationError(
+                f"kernel.h = {self.scene.kernel.h:g} is far below the mean particle spacing "
+                f"{spacing:.3g}: {exc}; set kernel.h to 1-2 particle spacings") from None
+        srt = {key: np.ascontiguousarray(v[grid.order]) for key, v in ext.items()}
+        inv = np.empty_like(grid.order)
+        inv[grid.order] = np.arange(grid.order.size)
+        where = inv[: s.n]
+        perm = np.argsort(where, kind="stable")
+        return ghosts, grid, srt, where, perm
+
+    def _h_failure(self, solved, perm, what) -> None:
+        """Stop the run naming the first particle whose h solve ended with ``what``."""
+        s = self.store
+        ph = self.physics
+        t = int(np.flatnonzero(solved[4] == what)[0]) if np.any(solved[4] == what) else None
+        if t is None:  # another rank's particle: this rank stops with the others
+            raise SimulationError("adaptive h: the smoothing-length solve failed on another "
+                                  "rank")
+        row = int(perm[t])
+        where = (f"particle id {s['ids'][row]} at {_fmt(s['position'][row, :self.dim])} "
+                 f"(t = {self.time:.6g})")
+        if what == OUTGREW:
+            raise SimulationError(
+                f"adaptive h: {where} needs h > {solved[0][t]:.6g} to hold m (eta/h)^d "
+                f"(eta = {ph.eta:g}) inside its support, beyond {WIDEN_MAX} widenings of the "
+                f"neighbour search (cutoff now {self.cutoff:.6g}): the particle is isolated; "
+                "lower kernel.eta, or check the initial conditions")
+        raise SimulationError(
+            f"adaptive h: the solve of rho h^d = m eta^d did not converge for {where} in "
+            f"{int(solved[5][t])} iterations (h = {solved[0][t]:.6g}, tolerance "
+            f"{ph.h_tolerance:g}): raise kernel.h_iterations or kernel.h_tolerance")
 
     def block_dt_limits(self, rows) -> None:
         """Block steps: ``dt_limit`` of these owned rows, the tightest of

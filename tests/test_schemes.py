@@ -33,12 +33,19 @@ LATTICE_TABLE = {
                      3: (0.2894, 0.4930, 0.6110, 0.7365)},
 }
 RATIOS = (1.0, 1.5, 2.0, 3.0)
+#: the adaptive-h schemes (cubic spline, h from rho h^d = m eta^d)
+ADAPTIVE_SCHEMES = ("asph", "asph_gradh")
 
 
 def lattice_sum(scheme, dim, ratio, cutoff=4.0):
     """rho / rho_true of a unit-density perfect lattice, written out from eq. 7 and 8 and
     the volume self term's equation, with no psph code: sum over lattice offsets."""
     dx, h = 1.0, ratio
+    if scheme in ADAPTIVE_SCHEMES:
+        # h from rho h^d = m eta^d (eta = 1.2, m = dx^d = 1); the ratio is only the guess
+        h = brentq(lambda x: lattice_sum("sph", dim, x) * x**dim - 1.2**dim, 0.8, 2.0,
+                   xtol=1e-15, rtol=1e-14)
+        return lattice_sum("sph", dim, h)
     support = 2.0 if scheme == "sph" else cutoff
     k = int(support * ratio) + 1
     axes = np.meshgrid(*[np.arange(-k, k + 1)] * dim, indexing="ij")
@@ -59,7 +66,7 @@ def lattice_sum(scheme, dim, ratio, cutoff=4.0):
 
 
 def lattice_scene(scheme, dim, ratio, **kernel):
-    support = 2.0 if scheme == "sph" else 4.0
+    support = 2.0 if scheme in ("sph",) + ADAPTIVE_SCHEMES else 4.0
     n = max({1: 32, 2: 12, 3: 8}[dim], int(np.ceil(2 * support * ratio)) + 2)
     return resolve({
         "scene": {"name": "lattice", "dimension": dim, "end_time": 1.0},

@@ -52,6 +52,10 @@ class Hydro(Term):
     name = "hydro"
     passes = ("density", "force", "timestep")
 
+    def __init__(self, fields=()):
+        super().__init__()
+        self.fields = tuple(fields)
+
 
 def build_terms(scene) -> list:
     """The scene's terms, in the order each pass runs them."""
@@ -60,7 +64,9 @@ def build_terms(scene) -> list:
     from psph.physics.merging import Merging
     from psph.physics.viscosity import PhysicalViscosity
 
-    terms = [Hydro()]
+    k = scene.kernel
+    grad_h = k.smoothing == "adaptive" and k.adaptive_form == "grad_h"
+    terms = [Hydro(("omega",) if grad_h else ())]
     ph = scene.physics
     if ph.viscosity == "constant" or (ph.viscosity == "shakura_sunyaev" and ph.alpha_ss > 0):
         m1 = _primary_mass(scene)

@@ -1,0 +1,417 @@
+"""Adaptive smoothing lengths (ASPH) and the variable-h pair terms.
+
+Smoothing lengths (eq. A14/A17 integrated: rho_i h_i^d = const).  Each
+particle's h_i solves, together with its gather summation density,
+
+    f(h) = rho_i(h) - m_i (eta / h)^d = 0,   rho_i(h) = sum_j m_j W(r_ij, h)   (eq. A10)
+
+(the self term j = i included), so that h_i = eta (m_i / rho_i)^(1/d): eta is
+the smoothing length in units of the particle's own spacing.  The solve is a
+safeguarded Newton iteration per particle (:func:`_solve_one`), with
+
+    f'(h) = sum_j m_j dW_ij/dh + d m_i eta^d / h^(d+1),
+    dW/dh = -(d W + r dW/dr) / h,
+
+from the previous step's h; f < 0 at small h (only the self term,
+W(0) h^d < eta^d for every registered kernel with eta >= 1) and f > 0 once
+enough neighbours lie inside the support, so the iteration keeps a bracket
+[lo, hi] (f(lo) < 0 < f(hi)) and bisects whenever Newton's step leaves it or
+the slope is not positive.  It stops when |dh| <= tol h, and rho_i is then
+evaluated at the final h.  A particle whose h would outgrow the neighbour
+search's reach (cutoff / support) reports it; the simulation widens the
+cutoff (ghost margin included) and solves again.
+
+Pair terms for variable h (the loops here are used only when h is adaptive;
+constant-h runs keep :mod:`psph.physics.density` and :mod:`psph.physics.hydro`):
+
+* symmetrised (eq. A19): W_ij = (W(r, h_i) + W(r, h_j)) / 2 and its gradient in
+  density and forces; the artificial viscosity's mu_ij uses
+  h_ij = (h_i + h_j) / 2 (and xi h_ij), so every pair term is antisymmetric
+  and momentum and energy are conserved pair by pair;
+* grad-h (eq. A22, Springel & Hernquist 2002; Price 2012): the density is the
+  gather density of the solve, Omega_i = 1 + h_i / (d rho_i) sum_j m_j dW_ij/dh_i
+  (eq. A23), and
+
+      dv_i/dt = -sum_j m_j [p_i / (Omega_i rho_i^2) grad W(h_i)
+                            + p_j / (Omega_j rho_j^2) grad W(h_j) + Pi_ij grad Wbar_ij],
+      du_i/dt = sum_j m_j [p_i / (Omega_i rho_i^2) grad W(h_i) + Pi_ij / 2 grad Wbar_ij] . v_ij,
+
+  with Wbar_ij the symmetrised kernel of eq. A19 for the viscosity.
+
+Every loop gathers over the target's own neighbours in the grid's order, as
+the constant-h loops do, so the results do not depend on the rank layout.
+Each has an O(N^2) twin (``*_brute``) for the tests.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from psph.kernels import kernel_f, kernel_w
+from psph.neighbours import cell_candidates, offset_runs, select_within
+from psph.physics.hydro import MONAGHAN, NO_VISCOSITY, PRESSURE_MULTIPLIED
+
+#: status of one particle's solve
+CONVERGED, OUTGREW, NOT_CONVERGED = 0, 1, 2
+
+#: the symmetrised (A19) and grad-h (A22) forms
+SYMMETRISED, GRAD_H = 0, 1
+FORMS = {"symmetrised": SYMMETRISED, "grad_h": GRAD_H}
+
+
+@njit(inline="always", error_model="numpy")
+def _sums(code, dim, i, h, norm, support, m, rows, dist2, mass):
+    """(rho(h), sum_j m_j dW_ij/dh, neighbours j != i inside the support) over rows[:m]."""
+    rho = 0.0
+    drho = 0.0
+    cnt = 0
+    cut2 = (support * h) * (support * h)
+    for k in range(m):
+        r2 = dist2[k]
+        if r2 >= cut2:
+            continue
+        j = rows[k]
+        w = kernel_w(code, dim, r2, h, norm, support)
+        f = kernel_f(code, dim, r2, h, norm, support)
+        rho += mass[j] * w
+        drho -= mass[j] * (dim * w + r2 * f) / h
+        cnt += j != i
+    return rho, drho, cnt
+
+
+@njit(inline="always", error_model="numpy")
+def _solve_one(code, dim, i, h0, hcap, mi, eta_d, norm, support, tol, maxiter, m, rows, dist2,
+               mass):
+    """Safeguarded Newton for f(h) = rho(h) - m (eta/h)^d; returns
+    (h, rho, drho/dh, neighbours, status, iterations)."""
+    h = min(h0, hcap)
+    lo = 0.0
+    hi = np.inf
+    status = NOT_CONVERGED
+    it = 0
+    while it < maxiter:
+        it += 1
+        rho, drho, cnt = _sums(code, dim, i, h, norm, support, m, rows, dist2, mass)
+        hd = h ** dim
+        f = rho - mi * eta_d / hd
+        fp = drho + dim * mi * eta_d / (hd * h)
+        if f == 0.0:
+            status = CONVERGED
+            break
+        if f < 0.0:
+            lo = h
+        else:
+            hi = h
+        new = h - f / fp if fp > 0.0 else -1.0
+        if new > 0.0 and new < hcap and abs(new - h) <= tol * h:
+            h = new            # a Newton step below tolerance (it may touch the bracket)
+            status = CONVERGED
+            break
+        if not (new > lo and new < hi):
+            # Newton left the bracket (or no slope): bisect, or grow until bracketed
+            new = 0.5 * (lo + hi) if hi < np.inf else 2.0 * h
+        if new >= hcap:
+            if h >= hcap and f < 0.0:
+                status = OUTGREW
+                break
+            new = hcap
+        if abs(new - h) <= tol * h:
+            h = new
+            status = CONVERGED
+            break
+        h = new
+    rho, drho, cnt = _sums(code, dim, i, h, norm, support, m, rows, dist2, mass)
+    return h, rho, drho, cnt, status, it
+
+
+@njit(cache=True, error_model="numpy")
+def solve_smoothing_lengths(targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
+                            code, dim, norm, support, cutoff, eta, tol, maxiter):
+    """h_i, rho_i from rho_i h_i^d = m_i eta^d for the sorted rows ``targets``.
+
+    ``h`` holds the starting guesses (the previous step's h); ``cutoff`` is the
+    grid's cell size, the reach of the neighbour search, so h is capped at
+    cutoff / support.  Returns, in target order, h, rho, drho/dh (eq. A23),
+    the neighbour count (inside support h_i, self excluded), the status
+    (CONVERGED, OUTGREW, NOT_CONVERGED) and the iterations taken.
+    """
+    n = targets.size
+    h_out = np.empty(n)
+    rho = np.empty(n)
+    drho = np.empty(n)
+    nngb = np.zeros(n, dtype=np.int64)
+    status = np.zeros(n, dtype=np.int64)
+    iters = np.zeros(n, dtype=np.int64)
+    runs = offset_runs(offsets)
+    npart = pos.shape[0]
+    cand_row = np.empty(npart, dtype=np.int64)
+    cand_pos = np.empty((3, npart))
+    rows = np.empty(npart, dtype=np.int64)
+    dist2 = np.empty(npart)
+    eta_d = eta ** dim
+    hcap = cutoff / support
+    cut2 = cutoff * cutoff
+    nc = 0
+    last = (-1, -1, -1)
+    for t in range(n):
+        i = targets[t]
+        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
+        if cell != last:
+            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
+                                 cand_row, cand_pos)
+            last = cell
+        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
+                          rows, dist2)
+        h_out[t], rho[t], drho[t], nngb[t], status[t], iters[t] = _solve_one(
+            code, dim, i, h[i], hcap, mass[i], eta_d, norm, support, tol, maxiter, m, rows,
+            dist2, mass)
+    return h_out, rho, drho, nngb, status, iters
+
+
+@njit(cache=True, error_model="numpy")
+def solve_smoothing_lengths_brute(targets, pos, mass, h, code, dim, norm, support, cutoff,
+                                  eta, tol, maxiter):
+    """O(N^2) twin of :func:`solve_smoothing_lengths` (tests only): every j, no cells."""
+    n = targets.size
+    npart = pos.shape[0]
+    h_out = np.empty(n)
+    rho = np.empty(n)
+    drho = np.empty(n)
+    status = np.zeros(n, dtype=np.int64)
+    rows = np.empty(npart, dtype=np.int64)
+    dist2 = np.empty(npart)
+    cut2 = cutoff * cutoff
+    for t in range(n):
+        i = targets[t]
+        m = 0
+        for j in range(npart):
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            r2 = dx * dx + dy * dy + dz * dz
+            if r2 < cut2:
+                rows[m] = j
+                dist2[m] = r2
+                m += 1
+        h_out[t], rho[t], drho[t], _, status[t], _ = _solve_one(
+            code, dim, i, h[i], cutoff / support, mass[i], eta ** dim, norm, support, tol,
+            maxiter, m, rows, dist2, mass)
+    return h_out, rho, drho, status
+
+
+@njit(inline="always", error_model="numpy")
+def _sym_density_row(code, dim, i, hi, h, norm, support, m, rows, dist2, mass):
+    acc = 0.0
+    for k in range(m):
+        j = rows[k]
+        r2 = dist2[k]
+        acc += mass[j] * 0.5 * (kernel_w(code, dim, r2, hi, norm, support)
+                                + kernel_w(code, dim, r2, h[j], norm, support))
+    return acc
+
+
+@njit(cache=True, error_model="numpy")
+def density_symmetrised(targets, pos, mass, h, cell_coord, cell_start, dims, offsets, code,
+                        dim, norm, support, cutoff):
+    """rho_i = sum_j m_j (W(r_ij, h_i) + W(r_ij, h_j)) / 2 (eq. A10 with A19), self included.
+
+    ``cutoff`` (the grid's cell size) must reach support max(h_i, h_j) for every pair.
+    """
+    n = targets.size
+    rho = np.empty(n)
+    runs = offset_runs(offsets)
+    npart = pos.shape[0]
+    cand_row = np.empty(npart, dtype=np.int64)
+    cand_pos = np.empty((3, npart))
+    rows = np.empty(npart, dtype=np.int64)
+    dist2 = np.empty(npart)
+    cut2 = cutoff * cutoff
+    nc = 0
+    last = (-1, -1, -1)
+    for t in range(n):
+        i = targets[t]
+        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
+        if cell != last:
+            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
+                                 cand_row, cand_pos)
+            last = cell
+        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
+                          rows, dist2)
+        rho[t] = _sym_density_row(code, dim, i, h[i], h, norm, support, m, rows, dist2, mass)
+    return rho
+
+
+@njit(cache=True, error_model="numpy")
+def density_symmetrised_brute(targets, pos, mass, h, code, dim, norm, support):
+    """O(N^2) twin of :func:`density_symmetrised` (tests only)."""
+    n = targets.size
+    npart = pos.shape[0]
+    rho = np.empty(n)
+    rows = np.arange(npart)
+    dist2 = np.empty(npart)
+    for t in range(n):
+        i = targets[t]
+        for j in range(npart):
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            dist2[j] = dx * dx + dy * dy + dz * dz
+        rho[t] = _sym_density_row(code, dim, i, h[i], h, norm, support, npart, rows, dist2,
+                                  mass)
+    return rho
+
+
+@njit(inline="always", error_model="numpy")
+def _viscosity(av, alpha, beta, xi, hij, ci, cj, rhoi, rhoj, vdotx, r2):
+    """(Pi_ij, pressure multiplier 1 + eta_ij, |mu_ij|) with h_ij for one pair (eq. A11-A13)."""
+    if vdotx >= 0.0:
+        return 0.0, 1.0, 0.0
+    xi2 = (xi * hij) * (xi * hij)
+    if av == PRESSURE_MULTIPLIED:
+        mu = 2.0 * hij * vdotx / ((ci + cj) * (r2 + xi2))
+        return 0.0, 1.0 - alpha * mu + beta * mu * mu, abs(mu) * 0.5 * (ci + cj)
+    mu = hij * vdotx / (r2 + xi2)
+    if av == MONAGHAN:
+        return ((-alpha * 0.5 * (ci + cj) * mu + beta * mu * mu) / (0.5 * (rhoi + rhoj)), 1.0,
+                abs(mu))
+    return 0.0, 1.0, abs(mu)
+
+
+@njit(inline="always", error_model="numpy")
+def _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, support, av, alpha,
+               beta, xi, m, rows, dist2, out):
+    """Acceleration, du/dt and max |mu| of row i over rows[:m] into out[0:5]."""
+    hi = h[i]
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    du = 0.0
+    mumax = 0.0
+    pi_r = p_r[i]
+    for k in range(m):
+        r2 = dist2[k]
+        if r2 == 0.0:
+            continue
+        j = rows[k]
+        hj = h[j]
+        fi = kernel_f(code, dim, r2, hi, norm, support)
+        fj = kernel_f(code, dim, r2, hj, norm, support)
+        if fi == 0.0 and fj == 0.0:
+            continue
+        fbar = 0.5 * (fi + fj)
+        dx = pos[i, 0] - pos[j, 0]
+        dy = pos[i, 1] - pos[j, 1]
+        dz = pos[i, 2] - pos[j, 2]
+        vdotx = ((vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
+                 + (vel[i, 2] - vel[j, 2]) * dz)
+        visc, mult, mu = _viscosity(av, alpha, beta, xi, 0.5 * (hi + hj), cs[i], cs[j], rho[i],
+                                    rho[j], vdotx, r2)
+        if form == GRAD_H:
+            own = pi_r * mult * fi
+            fmom = own + p_r[j] * mult * fj + visc * fbar
+            fen = own + 0.5 * visc * fbar
+        else:
+            fmom = (pi_r * mult + p_r[j] * mult + visc) * fbar
+            fen = (pi_r * mult + 0.5 * visc) * fbar
+        s = mass[j] * fmom
+        ax -= s * dx
+        ay -= s * dy
+        az -= s * dz
+        du += mass[j] * fen * vdotx
+        if mu > mumax:
+            mumax = mu
+    out[0] = ax
+    out[1] = ay
+    out[2] = az
+    out[3] = du
+    out[4] = mumax
+
+
+@njit(cache=True, error_model="numpy")
+def _p_over_rho2(pres, rho, omega, form):
+    """p / rho^2, divided by Omega for the grad-h form."""
+    out = np.empty(pres.size)
+    for j in range(pres.size):
+        out[j] = pres[j] / (rho[j] * rho[j])
+        if form == GRAD_H:
+            out[j] = out[j] / omega[j]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, cell_coord,
+                            cell_start, dims, offsets, code, dim, norm, support, cutoff, form,
+                            av, alpha, beta, xi):
+    """Accelerations, du/dt and signal speeds with per-particle h (A19 or A22 form).
+
+    ``omega`` is read by the grad-h form only.  The signal speed is
+    c_i + 1.2 (alpha c_i + beta max_j |mu_ij|), as in :func:`psph.physics.hydro.hydro_forces`.
+    """
+    n = targets.size
+    acc = np.zeros((n, 3))
+    dudt = np.zeros(n)
+    vsig = np.zeros(n)
+    p_r = _p_over_rho2(pres, rho, omega, form)
+    runs = offset_runs(offsets)
+    npart = pos.shape[0]
+    cand_row = np.empty(npart, dtype=np.int64)
+    cand_pos = np.empty((3, npart))
+    rows = np.empty(npart, dtype=np.int64)
+    dist2 = np.empty(npart)
+    out = np.empty(5)
+    cut2 = cutoff * cutoff
+    nc = 0
+    last = (-1, -1, -1)
+    for t in range(n):
+        i = targets[t]
+        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
+        if cell != last:
+            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
+                                 cand_row, cand_pos)
+            last = cell
+        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
+                          rows, dist2)
+        _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, support, av,
+                   alpha, beta, xi, m, rows, dist2, out)
+        acc[t, 0] = out[0]
+        acc[t, 1] = out[1]
+        acc[t, 2] = out[2]
+        dudt[t] = out[3]
+        if av == NO_VISCOSITY:
+            vsig[t] = cs[i] + out[4]
+        else:
+            vsig[t] = cs[i] + 1.2 * (alpha * cs[i] + beta * out[4])
+    return acc, dudt, vsig
+
+
+@njit(cache=True, error_model="numpy")
+def hydro_forces_variable_h_brute(targets, pos, vel, mass, h, rho, pres, cs, omega, code, dim,
+                                  norm, support, form, av, alpha, beta, xi):
+    """O(N^2) twin of :func:`hydro_forces_variable_h` (tests only)."""
+    n = targets.size
+    npart = pos.shape[0]
+    acc = np.zeros((n, 3))
+    dudt = np.zeros(n)
+    p_r = _p_over_rho2(pres, rho, omega, form)
+    rows = np.arange(npart)
+    dist2 = np.empty(npart)
+    out = np.empty(5)
+    for t in range(n):
+        i = targets[t]
+        for j in range(npart):
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            dist2[j] = dx * dx + dy * dy + dz * dz
+        _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, support, av,
+                   alpha, beta, xi, npart, rows, dist2, out)
+        acc[t, 0] = out[0]
+        acc[t, 1] = out[1]
+        acc[t, 2] = out[2]
+        dudt[t] = out[3]
+    return acc, dudt
+
+
+def omega_grad_h(h, rho, drho_dh, dim):
+    """Omega_i = 1 + h_i / (d rho_i) drho_i/dh_i (eq. A22-A23)."""
+    return 1.0 + h / (dim * rho) * drho_dh

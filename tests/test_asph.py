@@ -1,0 +1,278 @@
+"""Adaptive h (ASPH): the h solve, the lattice density, pairwise conservation with
+random h, the O(N^2) twins, the schemes, resume and bad input.
+
+The loops are called directly on small particle sets (a periodic lattice is
+tiled by hand: the central copy is the target set, the copies around it are
+its images), the runs on jobs/sod_a.toml's quick preset (501 particles).
+"""
+import os
+
+import numpy as np
+import pytest
+
+from psph.kernels import get_kernel
+from psph.neighbours import build_cell_grid
+from psph.physics.asph import (CONVERGED, GRAD_H, OUTGREW, SYMMETRISED, density_symmetrised,
+                               density_symmetrised_brute, hydro_forces_variable_h,
+                               hydro_forces_variable_h_brute, omega_grad_h,
+                               solve_smoothing_lengths, solve_smoothing_lengths_brute)
+from psph.physics.hydro import MONAGHAN, PRESSURE_MULTIPLIED
+from psph.scene import SceneError, load_scene
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SOD = os.path.join(ROOT, "jobs", "sod_a.toml")
+TOL = 1e-8
+
+
+def tiled_lattice(dim, n, jitter=0.0, seed=1):
+    """A unit-density lattice of n^dim points in [0, 1)^dim (spacing 1/n, m = dx^dim),
+    tiled 3^dim times; returns positions, masses and the rows of the central copy."""
+    rng = np.random.default_rng(seed)
+    dx = 1.0 / n
+    axes = [(np.arange(n) + 0.5) * dx] * dim
+    base = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, dim)
+    base = base + jitter * dx * rng.uniform(-0.5, 0.5, base.shape)
+    pos, central = [], None
+    shifts = np.stack(np.meshgrid(*[[0, -1, 1]] * dim, indexing="ij"), axis=-1).reshape(-1, dim)
+    for s in shifts:
+        if not s.any():
+            central = np.arange(len(pos) * len(base), (len(pos) + 1) * len(base))
+        pos.append(base + s)
+    p3 = np.zeros((len(shifts) * len(base), 3))
+    p3[:, :dim] = np.concatenate(pos)
+    return p3, np.full(len(p3), dx ** dim), central
+
+
+def solve_on(pos, mass, central, kernel, h0, eta, cutoff):
+    ids = np.arange(len(pos))
+    grid = build_cell_grid(pos, ids, cutoff, kernel.dim)
+    inv = np.empty_like(grid.order)
+    inv[grid.order] = np.arange(grid.order.size)
+    targets = np.sort(inv[central])
+    h = np.full(len(pos), h0)
+    out = solve_smoothing_lengths(targets, pos[grid.order], mass[grid.order], h, grid.cell_coord,
+                                  grid.cell_start, grid.dims, grid.offsets, kernel.code,
+                                  kernel.dim, kernel.norm, kernel.support, cutoff, eta, TOL, 100)
+    return out, grid, targets
+
+
+@pytest.mark.parametrize("dim, n", [(1, 40), (2, 16), (3, 8)])
+@pytest.mark.parametrize("name", ["cubic", "quintic", "wendland_c2", "wendland_c4"])
+def test_h_solve_holds_rho_h_d_equal_m_eta_d_on_a_jittered_lattice(dim, n, name):
+    # given a jittered lattice (unit density, spacing dx) and a guess 30 % off eta dx
+    k = get_kernel(name, dim)
+    eta = 1.2
+    pos, mass, central = tiled_lattice(dim, n, jitter=0.3)
+    dx = 1.0 / n
+    (h, rho, drho, nngb, status, iters), _, _ = solve_on(
+        pos, mass, central, k, 1.3 * eta * dx, eta, 2.0 * k.support * eta * dx)
+    # then every particle converged, and rho h^d = m eta^d to the tolerance (d * TOL)
+    assert np.all(status == CONVERGED)
+    assert np.max(np.abs(rho * h**dim / (mass[0] * eta**dim) - 1.0)) < dim * TOL
+    assert iters.max() <= 20
+    # and the O(N^2) twin finds the same h
+    hb, rhob, _, sb = solve_smoothing_lengths_brute(
+        central, pos, mass, np.full(len(pos), 1.3 * eta * dx), k.code, dim, k.norm, k.support,
+        2.0 * k.support * eta * dx, eta, TOL, 100)
+    assert np.all(sb == CONVERGED)
+    assert np.allclose(np.sort(hb), np.sort(h), rtol=1e-10, atol=0)
+
+
+#: |rho / rho_true - 1| on the unjittered lattice with the cubic spline, eta = 1.2
+#: (measured: 1D 1.76e-3, 2D 2.4e-4, 3D 8.3e-4; bounds 20-40 % above)
+LATTICE_DENSITY = {1: 2.2e-3, 2: 3.5e-4, 3: 1.0e-3}
+
+
+@pytest.mark.parametrize("dim, n", [(1, 40), (2, 16), (3, 8)])
+def test_uniform_lattice_reads_its_density_with_the_cubic_at_eta_1_2(dim, n):
+    k = get_kernel("cubic", dim)
+    pos, mass, central = tiled_lattice(dim, n)
+    (h, rho, *_), _, _ = solve_on(pos, mass, central, k, 1.0 / n, 1.2, 2.0 * 2.4 / n)
+    err = np.abs(rho - 1.0)
+    assert err.max() < LATTICE_DENSITY[dim]
+    # the lattice is uniform: one h and one density, h = 1.2 dx (1 + err)^(-1/d)
+    assert np.ptp(rho) < 1e-12
+    assert abs(h[0] * n / 1.2 - (1.0 / rho[0]) ** (1.0 / dim)) < 1e-7
+
+
+def test_a_particle_whose_h_outgrows_the_search_reports_it():
+    k = get_kernel("cubic", 3)
+    pos, mass, central = tiled_lattice(3, 6)
+    # a search radius reaching only 1.5 dx: h = 1.2 dx needs support 2.4 dx
+    (h, _, _, _, status, _), _, _ = solve_on(pos, mass, central, k, 1.0 / 6, 1.2, 1.5 / 6)
+    assert np.all(status == OUTGREW)
+    assert np.allclose(h, 1.5 / 6 / 2.0)
+
+
+def random_gas(n=250, dim=3, seed=7):
+    """Random positions in a unit box, h within a factor 2, random v, rho, p, c, Omega."""
+    rng = np.random.default_rng(seed)
+    pos = np.zeros((n, 3))
+    pos[:, :dim] = rng.uniform(0.0, 1.0, (n, dim))
+    vel = np.zeros((n, 3))
+    vel[:, :dim] = rng.normal(0.0, 1.0, (n, dim))
+    h = 0.12 * rng.uniform(0.7, 1.4, n)
+    mass = rng.uniform(0.5, 1.5, n) / n
+    rho = rng.uniform(0.8, 1.2, n)
+    pres = rng.uniform(0.5, 1.5, n)
+    cs = rng.uniform(0.8, 1.2, n)
+    omega = rng.uniform(0.9, 1.1, n)
+    return pos, vel, h, mass, rho, pres, cs, omega
+
+
+def cell_forces(gas, k, form, av):
+    pos, vel, h, mass, rho, pres, cs, omega = gas
+    cutoff = k.support * h.max()
+    grid = build_cell_grid(pos, np.arange(len(pos)), cutoff, k.dim)
+    o = grid.order
+    targets = np.arange(len(pos))
+    acc, dudt, _ = hydro_forces_variable_h(
+        targets, pos[o], vel[o], mass[o], h[o], rho[o], pres[o], cs[o], omega[o],
+        grid.cell_coord, grid.cell_start, grid.dims, grid.offsets, k.code, k.dim, k.norm,
+        k.support, cutoff, form, av, 1.0, 2.0, 0.1)
+    return o, acc, dudt
+
+
+@pytest.mark.parametrize("form", [SYMMETRISED, GRAD_H])
+@pytest.mark.parametrize("av", [MONAGHAN, PRESSURE_MULTIPLIED])
+def test_random_h_conserves_momentum_and_energy_pair_by_pair(form, av):
+    # given a random gas whose h vary by a factor 2 (no two particles alike)
+    gas = random_gas()
+    k = get_kernel("cubic", 3)
+    o, acc, dudt = cell_forces(gas, k, form, av)
+    mass, vel = gas[3][o], gas[1][o]
+    # then total momentum and total energy do not change, to rounding
+    dp = np.sum(mass[:, None] * acc, axis=0)
+    scale_p = np.sum(mass[:, None] * np.abs(acc), axis=0)
+    assert np.all(np.abs(dp) < 1e-14 * scale_p)
+    de = np.sum(mass * dudt) + np.sum(mass * np.sum(vel * acc, axis=1))
+    scale_e = np.sum(np.abs(mass * dudt)) + np.sum(np.abs(mass * np.sum(vel * acc, axis=1)))
+    assert abs(de) < 1e-14 * scale_e
+    # and the forces are not trivially zero
+    assert scale_e > 0 and np.all(scale_p > 0)
+
+
+@pytest.mark.parametrize("form", [SYMMETRISED, GRAD_H])
+def test_variable_h_forces_and_density_agree_with_their_brute_force_twins(form):
+    gas = random_gas(n=200, seed=3)
+    pos, vel, h, mass, rho, pres, cs, omega = gas
+    k = get_kernel("cubic", 3)
+    o, acc, dudt = cell_forces(gas, k, form, MONAGHAN)
+    acc_b, dudt_b = hydro_forces_variable_h_brute(
+        o, pos, vel, mass, h, rho, pres, cs, omega, k.code, 3, k.norm, k.support, form,
+        MONAGHAN, 1.0, 2.0, 0.1)
+    scale = np.abs(acc).max()
+    assert np.abs(acc - acc_b).max() < 1e-12 * scale
+    assert np.abs(dudt - dudt_b).max() < 1e-12 * np.abs(dudt).max()
+    cutoff = k.support * h.max()
+    grid = build_cell_grid(pos, np.arange(len(pos)), cutoff, 3)
+    rho_c = density_symmetrised(np.arange(len(pos)), pos[o], mass[o], h[o], grid.cell_coord,
+                                grid.cell_start, grid.dims, grid.offsets, k.code, 3, k.norm,
+                                k.support, cutoff)
+    rho_b = density_symmetrised_brute(o, pos, mass, h, k.code, 3, k.norm, k.support)
+    assert np.allclose(rho_c, rho_b, rtol=1e-13, atol=0)
+
+
+def test_equal_h_makes_the_two_forms_and_the_constant_h_loop_agree():
+    # with one h everywhere the symmetrised kernel is W(h) and Omega of a uniform h is a
+    # number: the A19 loop gives the constant-h loop's forces to rounding
+    from psph.physics.hydro import hydro_forces
+
+    pos, vel, h, mass, rho, pres, cs, omega = random_gas(n=200, seed=5)
+    h = np.full_like(h, 0.13)
+    k = get_kernel("cubic", 3)
+    o, acc, dudt = cell_forces((pos, vel, h, mass, rho, pres, cs, omega), k, SYMMETRISED,
+                               MONAGHAN)
+    cutoff = k.support * 0.13
+    grid = build_cell_grid(pos, np.arange(len(pos)), cutoff, 3)
+    acc_c, dudt_c, _ = hydro_forces(np.arange(len(pos)), pos[o], vel[o], mass[o], h[o], rho[o],
+                                    pres[o], cs[o], grid.cell_coord, grid.cell_start, grid.dims,
+                                    grid.offsets, k.code, 3, k.norm, k.support, MONAGHAN, 1.0,
+                                    2.0, 0.1)
+    assert np.abs(acc - acc_c).max() < 1e-12 * np.abs(acc).max()
+    assert np.abs(dudt - dudt_c).max() < 1e-12 * np.abs(dudt).max()
+
+
+def test_omega_of_a_uniform_lattice_is_one():
+    # on an infinite lattice rho(h) barely depends on h: Omega = 1 to the lattice error
+    k = get_kernel("cubic", 1)
+    pos, mass, central = tiled_lattice(1, 40)
+    (h, rho, drho, *_), _, _ = solve_on(pos, mass, central, k, 1.0 / 40, 1.2, 2 * 2.4 / 40)
+    assert np.abs(omega_grad_h(h, rho, drho, 1) - 1.0).max() < 0.05
+
+
+# -- the schemes and runs -------------------------------------------------------
+def test_schemes_asph_and_asph_gradh_set_the_adaptive_keys_and_keys_override():
+    sc = load_scene(SOD, "quick", ["kernel.scheme=asph"])
+    k = sc.kernel
+    assert (k.type, k.smoothing, k.adaptive_form, k.self_term) == \
+        ("cubic", "adaptive", "symmetrised", "include")
+    assert k.eta == 1.2 and k.h_tolerance == 1e-8
+    k = load_scene(SOD, "quick", ["kernel.scheme=asph_gradh", "kernel.type=quintic",
+                                  "kernel.eta=1.1"]).kernel
+    assert (k.type, k.smoothing, k.adaptive_form, k.eta) == ("quintic", "adaptive", "grad_h", 1.1)
+    # a later scheme drops the earlier one's keys: sph is constant h again
+    assert load_scene(SOD, "quick", ["kernel.scheme=asph", "kernel.scheme=sph"]).kernel \
+        .smoothing == "constant"
+
+
+@pytest.mark.parametrize("overrides, match", [
+    (["kernel.eta=0"], "eta = 0.*must be > 0"),
+    (["kernel.eta=-1.2"], "eta = -1.2.*must be > 0"),
+    (["kernel.eta=0.5"], "eta = 0.5: with kernel 'cubic' in 1D eta must exceed 0.6667"),
+    (["kernel.type=gasper"], "adaptive h needs a compact kernel"),
+    (["kernel.type=gaussian"], "adaptive h needs a compact kernel"),
+    (["kernel.self_term=exclude"], "self term included"),
+    (["time.block_steps=true"], "one global time step"),
+    (["kernel.h_tolerance=0"], "h_tolerance = 0"),
+    (["kernel.h_iterations=0"], "h_iterations = 0"),
+    (["kernel.adaptive_form=gradh"], "accepted values are 'symmetrised', 'grad_h'"),
+])
+def test_bad_adaptive_input_is_refused_naming_the_key(overrides, match):
+    with pytest.raises(SceneError, match=match):
+        load_scene(SOD, "quick", ["kernel.scheme=asph", *overrides])
+
+
+def test_a_solve_that_cannot_converge_stops_naming_the_particle():
+    from psph.simulation import Simulation, SimulationError
+
+    sc = load_scene(SOD, "quick", ["kernel.scheme=asph", "kernel.h_iterations=1"])
+    with pytest.raises(SimulationError, match=r"did not converge for particle id \d+ at .* "
+                                              r"in 1 iterations.*kernel.h_iterations"):
+        Simulation(sc)
+
+
+#: L1(rho) of the quick Sod A (501 particles, dx = 0.2, t = 23), measured 7.80e-3 (asph)
+#: and 6.69e-3 (asph_gradh) with psph compare's norm; the bounds leave 15 %
+QUICK_L1 = {"asph": 9.0e-3, "asph_gradh": 7.7e-3}
+
+
+@pytest.mark.parametrize("scheme", ["asph", "asph_gradh"])
+def test_quick_sod_a_l1_density(tmp_path, scheme):
+    from psph.analysis.shocktube import l1_errors
+    from psph.io.snapshot import read_snapshot
+    from psph.run import run_scene
+
+    sc = load_scene(SOD, "quick", [f"kernel.scheme={scheme}"])
+    run_scene(sc, str(tmp_path), progress=False)
+    errors = l1_errors(read_snapshot(str(tmp_path / "snapshot_0001.h5")))
+    assert errors["density"] < QUICK_L1[scheme]
+
+
+def test_adaptive_resume_is_bitwise_identical_to_a_straight_run(tmp_path):
+    from psph.io.checkpoint import list_checkpoints, read_checkpoint
+    from psph.run import resume_run, run_scene
+
+    sc = load_scene(SOD, "quick", ["kernel.scheme=asph_gradh"])
+    straight, split = str(tmp_path / "straight"), str(tmp_path / "split")
+    run_scene(sc, straight, steps=40, progress=False)
+    run_scene(sc, split, steps=20, progress=False)
+    resume_run(split, steps=40, progress=False)
+    a, b = (read_checkpoint(list_checkpoints(os.path.join(d, "checkpoints"))[-1])
+            for d in (straight, split))
+    assert (a.step, a.time, a.dt) == (b.step, b.time, b.dt) == (40, a.time, a.dt)
+    assert "omega" in a.arrays and "smoothing_length" in a.arrays
+    for key in a.arrays:
+        assert a.arrays[key].tobytes() == b.arrays[key].tobytes(), key
+    # h did adapt: the shock compressed some particles' h
+    assert np.ptp(a.arrays["smoothing_length"]) > 0.05 * a.arrays["smoothing_length"].max()
