@@ -69,7 +69,7 @@ def test_h_solve_holds_rho_h_d_equal_m_eta_d_on_a_jittered_lattice(dim, n, name)
     # then every particle converged, and rho h^d = m eta^d to the tolerance (d * TOL)
     assert np.all(status == CONVERGED)
     assert np.max(np.abs(rho * h**dim / (mass[0] * eta**dim) - 1.0)) < dim * TOL
-    assert iters.max() <= 20
+    assert iters.max() <= 10       # measured 5-8
     # and the O(N^2) twin finds the same h
     hb, rhob, _, sb = solve_smoothing_lengths_brute(
         central, pos, mass, np.full(len(pos), 1.3 * eta * dx), k.code, dim, k.norm, k.support,
