@@ -61,6 +61,11 @@ def _kick(sim, dt_half):
         s["velocity"][move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
                                             sim.frame_rotation, dt_half)
     s["internal_energy"] += s["du_dt"] * dt_half
+    if s.has("av_alpha"):
+        # the viscosity switch (Morris & Monaghan 1997), kept within [alpha_min, alpha]
+        ph = sim.physics
+        s["av_alpha"] = np.clip(s["av_alpha"] + s["av_alpha_rate"] * dt_half, ph.alpha_min,
+                                ph.alpha)
 
 
 def kdk_step(sim, dt: float) -> None:

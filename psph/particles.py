@@ -43,6 +43,9 @@ FIELD_TYPES = {
     "density_rate": (np.float64, 1),
     # adaptive h, grad-h form (psph.physics.asph): Omega_i of eq. A22
     "omega": (np.float64, 1),
+    # artificial-viscosity switch (Morris & Monaghan 1997): alpha_i and d alpha_i / dt
+    "av_alpha": (np.float64, 1),
+    "av_alpha_rate": (np.float64, 1),
 }
 
 #: fields every run has

@@ -148,6 +148,15 @@ SCHEMA = {
         "alpha": Key(NUMBER, 1.0, non_negative),
         "beta": Key(NUMBER, 2.0, non_negative),
         "xi": Key(NUMBER, 0.1, positive, doc="softening of mu_ij in units of h"),
+        "av_switch": Key(str, "none", choices=("none", "morris_monaghan"),
+                         doc="per-particle alpha_i evolved in time (Morris & Monaghan 1997) "
+                             "between alpha_min and alpha; none: alpha everywhere"),
+        "alpha_min": Key(NUMBER, 0.1, non_negative,
+                         doc="av_switch: the floor alpha_i decays to"),
+        "av_decay": Key(NUMBER, 0.1, in_range(0.0, 1.0, lo_open=True),
+                        doc="av_switch: alpha_i decays on tau_i = h_i / (av_decay c_i)"),
+        "conduction": Key(NUMBER, 0.0, non_negative,
+                          doc="artificial conduction alpha_u (Price 2008); 0: off"),
         "viscosity": Key(str, "none", choices=("none", "constant", "shakura_sunyaev"),
                          doc="physical shear viscosity (Flebbe et al. 1994, eq. A5-A8)"),
         "nu": Key(NUMBER, 0.0, non_negative, doc="kinematic viscosity for viscosity = constant"),
@@ -466,9 +475,27 @@ def _adaptive_checks(d: dict, source: str) -> None:
                          "time.block_steps = false")
 
 
+def _switch_checks(d: dict, source: str) -> None:
+    """The viscosity switch and conduction: what they need to run."""
+    ph = d["physics"]
+    if ph["av_switch"] != "none":
+        if ph["artificial_viscosity"] == "none":
+            raise SceneError(f"{source}: [physics] av_switch = {ph['av_switch']!r} with "
+                             "artificial_viscosity = 'none': a switch needs a viscosity to "
+                             "switch; set artificial_viscosity = 'monaghan'")
+        if not ph["alpha_min"] <= ph["alpha"]:
+            raise SceneError(f"{source}: [physics] alpha_min = {ph['alpha_min']!r} exceeds "
+                             f"alpha = {ph['alpha']!r} (the switch's ceiling): lower alpha_min")
+    if (ph["av_switch"] != "none" or ph["conduction"] > 0) and d["time"]["block_steps"]:
+        raise SceneError(f"{source}: [physics] av_switch / conduction with [time] block_steps "
+                         "= true: they run with one global time step; set "
+                         "time.block_steps = false")
+
+
 def _cross_checks(d: dict, source: str) -> None:
     dim = d["scene"]["dimension"]
     _adaptive_checks(d, source)
+    _switch_checks(d, source)
     axes = ("x", "y", "z")[:dim]
     for a in d["boundaries"]["periodic"]:
         if a not in axes:

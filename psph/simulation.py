@@ -26,7 +26,8 @@ from psph.blocksteps import FIELDS as BLOCK_FIELDS, BlockClock
 from psph.kernels import get_kernel
 from psph.neighbours import GridTooLarge, build_cell_grid
 from psph.particles import ParticleStore
-from psph.physics.asph import FORMS as ADAPTIVE_FORMS, GRAD_H, OUTGREW, NOT_CONVERGED
+from psph.physics.asph import FORMS as ADAPTIVE_FORMS, GRAD_H, NOT_CONVERGED, OUTGREW, \
+    SYMMETRISED
 from psph.physics.asph import (density_symmetrised, hydro_forces_variable_h, omega_grad_h,
                                solve_smoothing_lengths)
 from psph.physics.density import density_sum, volume_self_term
@@ -85,6 +86,16 @@ class Physics:
     h_tolerance: float = 1e-8
     h_iterations: int = 100
     adaptive_form: int = 0
+    #: Morris & Monaghan (1997) viscosity switch, artificial conduction (Price 2008)
+    av_switch: bool = False
+    alpha_min: float = 0.1
+    av_decay: float = 0.1
+    conduction: float = 0.0
+
+    @property
+    def general_loop(self) -> bool:
+        """The force pass runs psph.physics.asph's loop (adaptive h, switch, conduction)."""
+        return self.adaptive or self.av_switch or self.conduction > 0
 
     @classmethod
     def from_scene(cls, scene):
@@ -115,6 +126,10 @@ class Physics:
             h_tolerance=k.h_tolerance,
             h_iterations=k.h_iterations,
             adaptive_form=ADAPTIVE_FORMS[k.adaptive_form],
+            av_switch=scene.physics.av_switch != "none",
+            alpha_min=scene.physics.alpha_min,
+            av_decay=scene.physics.av_decay,
+            conduction=scene.physics.conduction,
         )
 
 
@@ -219,6 +234,8 @@ class Simulation:
         self.cutoff = self.physics.kernel.radius(float(np.max(store["smoothing_length"]))
                                                  if store.n else scene.kernel.h)
         self.cutoff = self.domain.max(self.cutoff)
+        if self.physics.av_switch and not restored:
+            store["av_alpha"] = self.physics.alpha_min   # a switch starts from its floor
         if not restored:
             # new particles get ids above every initial one (the injectors' id formula)
             self.counters["id_base"] = int(self.domain.max(
@@ -353,6 +370,10 @@ class Simulation:
         gradh = ph.adaptive and ph.adaptive_form == GRAD_H
         if gradh:
             carried["omega"] = s["omega"]
+        if ph.av_switch:
+            carried["av_alpha"] = s["av_alpha"]
+        if ph.conduction > 0:
+            carried["u"] = u
         for t in self._pass["force"]:
             carried.update({f: s[f] for f in t.ghost_fields})
         second = self.domain.ghost_update(carried)
@@ -360,14 +381,20 @@ class Simulation:
         p_s = np.concatenate((pres, second["pressure"]))[grid.order]
         c_s = np.concatenate((s["sound_speed"], second["sound_speed"]))[grid.order]
         self.hydro.count("force")
-        if ph.adaptive:
-            omega_s = np.concatenate((s["omega"], second["omega"]))[grid.order] if gradh \
-                else rho_s
-            acc_t, dudt_t, vsig = hydro_forces_variable_h(
+        if ph.general_loop:
+            def sorted_field(name):
+                return np.concatenate((carried[name], second[name]))[grid.order]
+
+            omega_s = sorted_field("omega") if gradh else rho_s
+            acc_t, dudt_t, vsig, divv = hydro_forces_variable_h(
                 targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
                 rho_s, p_s, c_s, omega_s, grid.cell_coord, grid.cell_start, grid.dims,
                 grid.offsets, k.code, k.dim, k.norm, k.support, self.cutoff,
-                ph.adaptive_form, ph.av, ph.alpha, ph.beta, ph.xi)
+                ph.adaptive_form if ph.adaptive else SYMMETRISED, ph.av, ph.alpha, ph.beta,
+                ph.xi, ph.av_switch, sorted_field("av_alpha") if ph.av_switch else None,
+                ph.conduction, sorted_field("u") if ph.conduction > 0 else None)
+            if ph.av_switch:
+                self._switch_rate(perm, divv)
         else:
             acc_t, dudt_t, vsig = hydro_forces(
                 targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
@@ -394,6 +421,21 @@ class Simulation:
         if self.block is not None:
             self._block_limits(ctx, srt)
         return active
+
+    def _switch_rate(self, perm, divv) -> None:
+        """d alpha_i / dt of the Morris & Monaghan (1997) switch, bounded by alpha:
+
+            d alpha_i/dt = -(alpha_i - alpha_min) / tau_i + max(-div v_i, 0) (alpha - alpha_i),
+            tau_i = h_i / (av_decay c_i).
+        """
+        s = self.store
+        ph = self.physics
+        a = s["av_alpha"][perm]
+        c = s["sound_speed"][perm]
+        h = s["smoothing_length"][perm]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            decay = np.where(c > 0, (a - ph.alpha_min) * ph.av_decay * c / h, 0.0)
+        s["av_alpha_rate"][perm] = -decay + np.maximum(-divv, 0.0) * (ph.alpha - a)
 
     def _neighbour_set(self, owned):
         """Ghost exchange 1 and the cell grid at ``self.cutoff``: (ghosts, grid, srt, where,

@@ -126,7 +126,7 @@ def cell_forces(gas, k, form, av):
     grid = build_cell_grid(pos, np.arange(len(pos)), cutoff, k.dim)
     o = grid.order
     targets = np.arange(len(pos))
-    acc, dudt, _ = hydro_forces_variable_h(
+    acc, dudt, *_ = hydro_forces_variable_h(
         targets, pos[o], vel[o], mass[o], h[o], rho[o], pres[o], cs[o], omega[o],
         grid.cell_coord, grid.cell_start, grid.dims, grid.offsets, k.code, k.dim, k.norm,
         k.support, cutoff, form, av, 1.0, 2.0, 0.1)

@@ -38,6 +38,16 @@ constant-h runs keep :mod:`psph.physics.density` and :mod:`psph.physics.hydro`):
 
   with Wbar_ij the symmetrised kernel of eq. A19 for the viscosity.
 
+The general force loop also carries what constant-h runs need when the
+scene asks for it (they then run this loop with their one h, the symmetrised
+form): a per-particle alpha (viscosity switch, alpha_ij = (alpha_i + alpha_j)/2)
+and artificial conduction (Price 2008),
+
+    du_i/dt += sum_j m_j alpha_u v_sig,ij^u (u_i - u_j) / rhobar_ij dWbar_ij/dr,
+    v_sig,ij^u = sqrt(|p_i - p_j| / rhobar_ij),
+
+antisymmetric in i, j, so energy stays conserved pair by pair.
+
 Every loop gathers over the target's own neighbours in the grid's order, as
 the constant-h loops do, so the results do not depend on the rank layout.
 Each has an O(N^2) twin (``*_brute``) for the tests.
@@ -279,15 +289,22 @@ def _viscosity(av, alpha, beta, xi, hij, ci, cj, rhoi, rhoj, vdotx, r2):
 
 @njit(inline="always", error_model="numpy")
 def _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, support, av, alpha,
-               beta, xi, m, rows, dist2, out):
-    """Acceleration, du/dt and max |mu| of row i over rows[:m] into out[0:5]."""
+               beta, xi, m, rows, dist2, out, switch, alpha_p, alpha_u, u, pres):
+    """Acceleration, du/dt, max |mu| and (div v) rho_i of row i over rows[:m] into out[0:6].
+
+    ``switch``: the viscosity of each pair is alpha_ij = (alpha_i + alpha_j) / 2 from
+    ``alpha_p`` and beta_ij = (beta / alpha) alpha_ij; ``alpha_u`` > 0 adds artificial
+    conduction (Price 2008) with the signal speed sqrt(|p_i - p_j| / rhobar_ij)."""
     hi = h[i]
     ax = 0.0
     ay = 0.0
     az = 0.0
     du = 0.0
     mumax = 0.0
+    divv = 0.0
     pi_r = p_r[i]
+    a_ij = alpha
+    b_ij = beta
     for k in range(m):
         r2 = dist2[k]
         if r2 == 0.0:
@@ -304,8 +321,17 @@ def _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, suppor
         dz = pos[i, 2] - pos[j, 2]
         vdotx = ((vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
                  + (vel[i, 2] - vel[j, 2]) * dz)
-        visc, mult, mu = _viscosity(av, alpha, beta, xi, 0.5 * (hi + hj), cs[i], cs[j], rho[i],
+        if switch:
+            a_ij = 0.5 * (alpha_p[i] + alpha_p[j])
+            b_ij = beta / alpha * a_ij if alpha > 0.0 else 0.0
+        visc, mult, mu = _viscosity(av, a_ij, b_ij, xi, 0.5 * (hi + hj), cs[i], cs[j], rho[i],
                                     rho[j], vdotx, r2)
+        divv -= mass[j] * vdotx * fi
+        if alpha_u > 0.0:
+            rbar = 0.5 * (rho[i] + rho[j])
+            vu = np.sqrt(abs(pres[i] - pres[j]) / rbar)
+            # dW/dr of the symmetrised kernel is fbar r; (u_i - u_j) dW/dr < 0 when i is hotter
+            du += mass[j] * alpha_u * vu * (u[i] - u[j]) / rbar * fbar * np.sqrt(r2)
         if form == GRAD_H:
             own = pi_r * mult * fi
             fmom = own + p_r[j] * mult * fj + visc * fbar
@@ -325,6 +351,7 @@ def _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, suppor
     out[2] = az
     out[3] = du
     out[4] = mumax
+    out[5] = divv
 
 
 @njit(cache=True, error_model="numpy")
@@ -338,19 +365,34 @@ def _p_over_rho2(pres, rho, omega, form):
     return out
 
 
-@njit(cache=True, error_model="numpy")
 def hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, cell_coord,
                             cell_start, dims, offsets, code, dim, norm, support, cutoff, form,
-                            av, alpha, beta, xi):
-    """Accelerations, du/dt and signal speeds with per-particle h (A19 or A22 form).
+                            av, alpha, beta, xi, switch=False, alpha_p=None, alpha_u=0.0,
+                            u=None):
+    """Accelerations, du/dt, signal speeds and div v with per-particle h (A19 or A22 form).
 
     ``omega`` is read by the grad-h form only.  The signal speed is
-    c_i + 1.2 (alpha c_i + beta max_j |mu_ij|), as in :func:`psph.physics.hydro.hydro_forces`.
+    c_i + 1.2 (alpha c_i + beta max_j |mu_ij|), as in :func:`psph.physics.hydro.hydro_forces`
+    (with ``switch``, alpha_i and (beta / alpha) alpha_i).  ``alpha_p`` (per-particle
+    alpha, with ``switch``) and ``u`` (with ``alpha_u`` > 0) are sorted-row arrays.
+    div v_i = -(1/rho_i) sum_j m_j v_ij . grad_i W(h_i) is the fourth value returned.
     """
+    return _hydro_forces_variable_h(
+        targets, pos, vel, mass, h, rho, pres, cs, omega, cell_coord, cell_start, dims,
+        offsets, code, dim, norm, support, cutoff, form, av, alpha, beta, xi, bool(switch),
+        np.zeros(1) if alpha_p is None else alpha_p, float(alpha_u),
+        np.zeros(1) if u is None else u)
+
+
+@njit(cache=True, error_model="numpy")
+def _hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, cell_coord,
+                             cell_start, dims, offsets, code, dim, norm, support, cutoff, form,
+                             av, alpha, beta, xi, switch, alpha_p, alpha_u, u):
     n = targets.size
     acc = np.zeros((n, 3))
     dudt = np.zeros(n)
     vsig = np.zeros(n)
+    divv = np.zeros(n)
     p_r = _p_over_rho2(pres, rho, omega, form)
     runs = offset_runs(offsets)
     npart = pos.shape[0]
@@ -358,7 +400,7 @@ def hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, ce
     cand_pos = np.empty((3, npart))
     rows = np.empty(npart, dtype=np.int64)
     dist2 = np.empty(npart)
-    out = np.empty(5)
+    out = np.empty(6)
     cut2 = cutoff * cutoff
     nc = 0
     last = (-1, -1, -1)
@@ -372,22 +414,35 @@ def hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, ce
         m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
                           rows, dist2)
         _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, support, av,
-                   alpha, beta, xi, m, rows, dist2, out)
+                   alpha, beta, xi, m, rows, dist2, out, switch, alpha_p, alpha_u, u, pres)
         acc[t, 0] = out[0]
         acc[t, 1] = out[1]
         acc[t, 2] = out[2]
         dudt[t] = out[3]
+        divv[t] = out[5] / rho[i]
+        a_i = alpha_p[i] if switch else alpha
+        b_i = (beta / alpha * a_i if alpha > 0.0 else 0.0) if switch else beta
         if av == NO_VISCOSITY:
             vsig[t] = cs[i] + out[4]
         else:
-            vsig[t] = cs[i] + 1.2 * (alpha * cs[i] + beta * out[4])
-    return acc, dudt, vsig
+            vsig[t] = cs[i] + 1.2 * (a_i * cs[i] + b_i * out[4])
+    return acc, dudt, vsig, divv
+
+
+def hydro_forces_variable_h_brute(targets, pos, vel, mass, h, rho, pres, cs, omega, code, dim,
+                                  norm, support, form, av, alpha, beta, xi, switch=False,
+                                  alpha_p=None, alpha_u=0.0, u=None):
+    """O(N^2) twin of :func:`hydro_forces_variable_h` (tests only)."""
+    return _hydro_forces_variable_h_brute(
+        targets, pos, vel, mass, h, rho, pres, cs, omega, code, dim, norm, support, form, av,
+        alpha, beta, xi, bool(switch), np.zeros(1) if alpha_p is None else alpha_p,
+        float(alpha_u), np.zeros(1) if u is None else u)
 
 
 @njit(cache=True, error_model="numpy")
-def hydro_forces_variable_h_brute(targets, pos, vel, mass, h, rho, pres, cs, omega, code, dim,
-                                  norm, support, form, av, alpha, beta, xi):
-    """O(N^2) twin of :func:`hydro_forces_variable_h` (tests only)."""
+def _hydro_forces_variable_h_brute(targets, pos, vel, mass, h, rho, pres, cs, omega, code, dim,
+                                   norm, support, form, av, alpha, beta, xi, switch, alpha_p,
+                                   alpha_u, u):
     n = targets.size
     npart = pos.shape[0]
     acc = np.zeros((n, 3))
@@ -395,7 +450,7 @@ def hydro_forces_variable_h_brute(targets, pos, vel, mass, h, rho, pres, cs, ome
     p_r = _p_over_rho2(pres, rho, omega, form)
     rows = np.arange(npart)
     dist2 = np.empty(npart)
-    out = np.empty(5)
+    out = np.empty(6)
     for t in range(n):
         i = targets[t]
         for j in range(npart):
@@ -404,7 +459,7 @@ def hydro_forces_variable_h_brute(targets, pos, vel, mass, h, rho, pres, cs, ome
             dz = pos[i, 2] - pos[j, 2]
             dist2[j] = dx * dx + dy * dy + dz * dz
         _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, support, av,
-                   alpha, beta, xi, npart, rows, dist2, out)
+                   alpha, beta, xi, npart, rows, dist2, out, switch, alpha_p, alpha_u, u, pres)
         acc[t, 0] = out[0]
         acc[t, 1] = out[1]
         acc[t, 2] = out[2]

@@ -66,7 +66,9 @@ def build_terms(scene) -> list:
 
     k = scene.kernel
     grad_h = k.smoothing == "adaptive" and k.adaptive_form == "grad_h"
-    terms = [Hydro(("omega",) if grad_h else ())]
+    fields = (("omega",) if grad_h else ()) + \
+        (("av_alpha", "av_alpha_rate") if scene.physics.av_switch != "none" else ())
+    terms = [Hydro(fields)]
     ph = scene.physics
     if ph.viscosity == "constant" or (ph.viscosity == "shakura_sunyaev" and ph.alpha_ss > 0):
         m1 = _primary_mass(scene)
