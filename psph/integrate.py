@@ -61,7 +61,7 @@ def _kick(sim, dt_half):
         s["velocity"][move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
                                             sim.frame_rotation, dt_half)
     s["internal_energy"] += s["du_dt"] * dt_half
-    if s.has("av_alpha"):
+    if s.has("av_alpha_rate"):
         # the viscosity switch (Morris & Monaghan 1997), kept within [alpha_min, alpha]
         ph = sim.physics
         s["av_alpha"] = np.clip(s["av_alpha"] + s["av_alpha_rate"] * dt_half, ph.alpha_min,
@@ -83,6 +83,7 @@ def kdk_step(sim, dt: float) -> None:
     v_pred[move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
                                  sim.frame_rotation, half)
     u_pred = s["internal_energy"] + s["du_dt"] * half
+    sim.drift_dt = dt    # the Cullen & Dehnen switch's d(div v)/dt
     sim.compute_forces(v_pred, u_pred)
     _kick(sim, half)
     check_internal_energy(sim, sim.time + dt)

@@ -46,6 +46,8 @@ FIELD_TYPES = {
     # artificial-viscosity switch (Morris & Monaghan 1997): alpha_i and d alpha_i / dt
     "av_alpha": (np.float64, 1),
     "av_alpha_rate": (np.float64, 1),
+    # Cullen & Dehnen (2010) switch: div v of the last force evaluation
+    "div_v": (np.float64, 1),
 }
 
 #: fields every run has

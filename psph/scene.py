@@ -148,13 +148,16 @@ SCHEMA = {
         "alpha": Key(NUMBER, 1.0, non_negative),
         "beta": Key(NUMBER, 2.0, non_negative),
         "xi": Key(NUMBER, 0.1, positive, doc="softening of mu_ij in units of h"),
-        "av_switch": Key(str, "none", choices=("none", "morris_monaghan"),
-                         doc="per-particle alpha_i evolved in time (Morris & Monaghan 1997) "
-                             "between alpha_min and alpha; none: alpha everywhere"),
+        "av_switch": Key(str, "none", choices=("none", "morris_monaghan", "cullen_dehnen"),
+                         doc="per-particle alpha_i evolved in time between alpha_min and "
+                             "alpha (Morris & Monaghan 1997; Cullen & Dehnen 2010); none: "
+                             "alpha everywhere"),
         "alpha_min": Key(NUMBER, 0.1, non_negative,
                          doc="av_switch: the floor alpha_i decays to"),
         "av_decay": Key(NUMBER, 0.1, in_range(0.0, 1.0, lo_open=True),
-                        doc="av_switch: alpha_i decays on tau_i = h_i / (av_decay c_i)"),
+                        doc="av_switch: alpha_i decays on tau_i = h_i / (av_decay c_i) "
+                            "(morris_monaghan) or h_i / (av_decay v_sig,i) (cullen_dehnen, "
+                            "their 2 ell = 0.1)"),
         "conduction": Key(NUMBER, 0.0, non_negative,
                           doc="artificial conduction alpha_u (Price 2008); 0: off"),
         "viscosity": Key(str, "none", choices=("none", "constant", "shakura_sunyaev"),

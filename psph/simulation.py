@@ -88,6 +88,7 @@ class Physics:
     adaptive_form: int = 0
     #: Morris & Monaghan (1997) viscosity switch, artificial conduction (Price 2008)
     av_switch: bool = False
+    cullen_dehnen: bool = False
     alpha_min: float = 0.1
     av_decay: float = 0.1
     conduction: float = 0.0
@@ -127,6 +128,7 @@ class Physics:
             h_iterations=k.h_iterations,
             adaptive_form=ADAPTIVE_FORMS[k.adaptive_form],
             av_switch=scene.physics.av_switch != "none",
+            cullen_dehnen=scene.physics.av_switch == "cullen_dehnen",
             alpha_min=scene.physics.alpha_min,
             av_decay=scene.physics.av_decay,
             conduction=scene.physics.conduction,
@@ -372,6 +374,8 @@ class Simulation:
             carried["omega"] = s["omega"]
         if ph.av_switch:
             carried["av_alpha"] = s["av_alpha"]
+        if ph.cullen_dehnen:
+            carried["div_v"] = s["div_v"]
         if ph.conduction > 0:
             carried["u"] = u
         for t in self._pass["force"]:
@@ -393,7 +397,10 @@ class Simulation:
                 ph.adaptive_form if ph.adaptive else SYMMETRISED, ph.av, ph.alpha, ph.beta,
                 ph.xi, ph.av_switch, sorted_field("av_alpha") if ph.av_switch else None,
                 ph.conduction, sorted_field("u") if ph.conduction > 0 else None)
-            if ph.av_switch:
+            if ph.cullen_dehnen:
+                self._cullen_dehnen(targets, perm, srt, grid, rho_s, c_s,
+                                    sorted_field("div_v"))
+            elif ph.av_switch:
                 self._switch_rate(perm, divv)
         else:
             acc_t, dudt_t, vsig = hydro_forces(
@@ -436,6 +443,25 @@ class Simulation:
         with np.errstate(divide="ignore", invalid="ignore"):
             decay = np.where(c > 0, (a - ph.alpha_min) * ph.av_decay * c / h, 0.0)
         s["av_alpha_rate"][perm] = -decay + np.maximum(-divv, 0.0) * (ph.alpha - a)
+
+    def _cullen_dehnen(self, targets, perm, srt, grid, rho_s, c_s, div_prev) -> None:
+        """The Cullen & Dehnen (2010) switch: alpha_i for the next evaluation, from the
+        change of div v since the last one (``self.drift_dt`` ago; 0 at the start)."""
+        from psph.physics.asph import cullen_dehnen_alpha, cullen_dehnen_sums
+
+        s = self.store
+        ph = self.physics
+        k = ph.kernel
+        grad, r_sign, vsig = cullen_dehnen_sums(
+            targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
+            rho_s, c_s, div_prev, grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
+            k.code, k.dim, k.norm, k.support, self.cutoff)
+        div_new = grad[:, 0] + grad[:, 4] + grad[:, 8]
+        s["av_alpha"][perm] = cullen_dehnen_alpha(
+            s["av_alpha"][perm], div_new, s["div_v"][perm], grad, r_sign, vsig,
+            s["smoothing_length"][perm], getattr(self, "drift_dt", 0.0), self.dim, ph.alpha,
+            ph.alpha_min, 0.5 * ph.av_decay)
+        s["div_v"][perm] = div_new
 
     def _neighbour_set(self, owned):
         """Ghost exchange 1 and the cell grid at ``self.cutoff``: (ghosts, grid, srt, where,

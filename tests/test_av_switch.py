@@ -1,5 +1,6 @@
-"""The artificial-viscosity switch (Morris & Monaghan 1997) and artificial conduction
-(Price 2008): pairwise conservation, the O(N^2) twin, and their effect on Sod A.
+"""The artificial-viscosity switches (Morris & Monaghan 1997; Cullen & Dehnen 2010) and
+artificial conduction (Price 2008): pairwise conservation, the O(N^2) twin, their
+effect on Sod A, resume and rank independence.
 
 Sod A's quick preset (501 particles, dx = 0.2, t = 23) with the cubic spline at
 h = 2 dx: the pressure blip at the contact discontinuity, max |p / p* - 1| within
@@ -102,6 +103,24 @@ def test_morris_monaghan_alpha_rises_in_the_shock_and_stays_at_its_floor_elsewhe
     assert np.all((a >= 0.1) & (a <= 1.0))
 
 
+def test_cullen_dehnen_alpha_rises_in_the_shock_and_stays_at_its_floor_elsewhere():
+    sim = run_sod(["kernel.scheme=sph", "kernel.h=0.4", "physics.av_switch=cullen_dehnen"],
+                  end=10.0)
+    s = sim.store
+    x = s["position"][:, 0]
+    a = s["av_alpha"]
+    moving = ~s["fixed"]
+    shock = 50.0 + 1.0736 * sim.time
+    # alpha_loc needs a compression that grows (d(div v)/dt < 0): at rest, in the
+    # rarefaction and at the walls alpha stays exactly at alpha_min = 0.1
+    quiet = moving & ((x > shock + 3.0) | (x < 50.0 - 0.3 * sim.time))
+    assert quiet.any() and np.all(a[quiet] == 0.1)
+    # in and behind the shock it is raised (measured peak 0.213 at t = 10)
+    at = moving & (np.abs(x - shock) < 1.5)
+    assert a[at].max() > 0.18
+    assert np.all((a >= 0.1) & (a <= 1.0))
+
+
 def contact_blip(sim):
     from psph.analysis.riemann import RiemannSolution
 
@@ -132,21 +151,27 @@ def test_conduction_shrinks_the_pressure_blip_at_the_contact():
      "alpha_min = 2.0 exceeds alpha = 1.0"),
     (["physics.conduction=-1"], "conduction = -1.*must be >= 0"),
     (["physics.conduction=1.0", "time.block_steps=true"], "one global time step"),
-    (["physics.av_switch=cullen"], "accepted values are 'none', 'morris_monaghan'"),
+    (["physics.av_switch=cullen"],
+     "accepted values are 'none', 'morris_monaghan', 'cullen_dehnen'"),
 ])
 def test_bad_switch_input_is_refused_naming_the_key(sets, match):
     with pytest.raises(SceneError, match=match):
         load_scene(SOD, "quick", sets)
 
 
-SWITCHED = ["kernel.scheme=asph", "physics.av_switch=morris_monaghan", "physics.conduction=1.0"]
+SWITCHES = ("morris_monaghan", "cullen_dehnen")
 
 
-def test_switch_and_conduction_resume_bitwise(tmp_path):
+def switched(switch):
+    return ["kernel.scheme=asph", f"physics.av_switch={switch}", "physics.conduction=1.0"]
+
+
+@pytest.mark.parametrize("switch", SWITCHES)
+def test_switch_and_conduction_resume_bitwise(tmp_path, switch):
     from psph.io.checkpoint import list_checkpoints, read_checkpoint
     from psph.run import resume_run, run_scene
 
-    sc = load_scene(SOD, "quick", SWITCHED)
+    sc = load_scene(SOD, "quick", switched(switch))
     straight, split = str(tmp_path / "straight"), str(tmp_path / "split")
     run_scene(sc, straight, steps=40, progress=False)
     run_scene(sc, split, steps=20, progress=False)
@@ -159,7 +184,8 @@ def test_switch_and_conduction_resume_bitwise(tmp_path):
 
 
 @pytest.mark.skipif(__import__("shutil").which("mpirun") is None, reason="no mpirun")
-def test_switch_and_conduction_bitwise_on_1_and_2_ranks(tmp_path):
+@pytest.mark.parametrize("switch", SWITCHES)
+def test_switch_and_conduction_bitwise_on_1_and_2_ranks(tmp_path, switch):
     import subprocess
     import sys
 
@@ -171,7 +197,7 @@ def test_switch_and_conduction_bitwise_on_1_and_2_ranks(tmp_path):
     for p in (1, 2):
         cmd = [sys.executable, "-m", "psph.cli", "run", SOD, "--preset", "quick", "--steps",
                "100", "--quiet", "--overwrite", "--out", str(tmp_path / f"p{p}")]
-        cmd += [a for x in SWITCHED for a in ("--set", x)]
+        cmd += [a for x in switched(switch) for a in ("--set", x)]
         if p > 1:
             cmd = ["mpirun", "-n", str(p), "--oversubscribe"] + cmd
         done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,

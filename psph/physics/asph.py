@@ -470,3 +470,107 @@ def _hydro_forces_variable_h_brute(targets, pos, vel, mass, h, rho, pres, cs, om
 def omega_grad_h(h, rho, drho_dh, dim):
     """Omega_i = 1 + h_i / (d rho_i) drho_i/dh_i (eq. A22-A23)."""
     return 1.0 + h / (dim * rho) * drho_dh
+
+
+@njit(cache=True, error_model="numpy")
+def cullen_dehnen_sums(targets, pos, vel, mass, h, rho, cs, div_prev, cell_coord, cell_start,
+                       dims, offsets, code, dim, norm, support, cutoff):
+    """What the Cullen & Dehnen (2010) switch needs of each target's neighbours.
+
+    Returns, in target order, the velocity gradient
+    V_ab = -(1/rho_i) sum_j m_j (v_i - v_j)_a grad_b W(r_ij, h_i) (row-major, its trace
+    is div v_i), R_i = (1/rho_i) sum_j sign(div v_j) m_j W(r_ij, h_i) with the
+    neighbours' div v of the previous evaluation (``div_prev``, sorted rows), and the
+    signal speed max_j [(c_i + c_j)/2 - min(0, v_ij . x_ij / r_ij)].
+    """
+    n = targets.size
+    grad = np.zeros((n, 9))
+    r_out = np.zeros(n)
+    vs_out = np.zeros(n)
+    runs = offset_runs(offsets)
+    npart = pos.shape[0]
+    cand_row = np.empty(npart, dtype=np.int64)
+    cand_pos = np.empty((3, npart))
+    rows = np.empty(npart, dtype=np.int64)
+    dist2 = np.empty(npart)
+    cut2 = cutoff * cutoff
+    nc = 0
+    last = (-1, -1, -1)
+    for t in range(n):
+        i = targets[t]
+        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
+        if cell != last:
+            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
+                                 cand_row, cand_pos)
+            last = cell
+        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
+                          rows, dist2)
+        hi = h[i]
+        g = np.zeros(9)
+        rr = 0.0
+        vs = cs[i]
+        for k in range(m):
+            j = rows[k]
+            r2 = dist2[k]
+            w = kernel_w(code, dim, r2, hi, norm, support)
+            if div_prev[j] > 0.0:
+                rr += mass[j] * w
+            elif div_prev[j] < 0.0:
+                rr -= mass[j] * w
+            if r2 == 0.0:
+                continue
+            f = kernel_f(code, dim, r2, hi, norm, support)
+            d0 = pos[i, 0] - pos[j, 0]
+            d1 = pos[i, 1] - pos[j, 1]
+            d2 = pos[i, 2] - pos[j, 2]
+            v0 = vel[i, 0] - vel[j, 0]
+            v1 = vel[i, 1] - vel[j, 1]
+            v2 = vel[i, 2] - vel[j, 2]
+            if f != 0.0:
+                s = -mass[j] * f
+                g[0] += s * v0 * d0
+                g[1] += s * v0 * d1
+                g[2] += s * v0 * d2
+                g[3] += s * v1 * d0
+                g[4] += s * v1 * d1
+                g[5] += s * v1 * d2
+                g[6] += s * v2 * d0
+                g[7] += s * v2 * d1
+                g[8] += s * v2 * d2
+                w_ij = (v0 * d0 + v1 * d1 + v2 * d2) / np.sqrt(r2)
+                c = 0.5 * (cs[i] + cs[j]) - min(0.0, w_ij)
+                if c > vs:
+                    vs = c
+        for a in range(9):
+            grad[t, a] = g[a] / rho[i]
+        r_out[t] = rr / rho[i]
+        vs_out[t] = vs
+    return grad, r_out, vs_out
+
+
+def cullen_dehnen_alpha(alpha_old, div_new, div_old, grad, r_sign, vsig, h, dt, dim,
+                        alpha_max, alpha_min, ell=0.05):
+    """The new alpha_i of the Cullen & Dehnen (2010) switch (their eq. 12-16).
+
+    A_i = xi_i max(-d(div v_i)/dt, 0), d(div v)/dt from two evaluations dt apart,
+    xi_i = |2 (1 - R_i)^4 div v_i|^2 / (|2 (1 - R_i)^4 div v_i|^2 + S_i:S_i) with S the
+    traceless symmetric velocity gradient, alpha_loc = alpha_max h^2 A / (v_sig^2 + h^2 A);
+    alpha_i jumps to alpha_loc when that is larger, else decays towards it on
+    tau_i = h_i / (2 ell v_sig,i); never below alpha_min.
+    """
+    g = grad.reshape(-1, 3, 3)[:, :dim, :dim]
+    sym = 0.5 * (g + np.transpose(g, (0, 2, 1)))
+    trace = np.trace(sym, axis1=1, axis2=2)
+    shear = sym - trace[:, None, None] / dim * np.eye(dim)
+    ss = np.sum(shear * shear, axis=(1, 2))
+    lim = (2.0 * (1.0 - r_sign) ** 4 * div_new) ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xi = np.where(lim + ss > 0, lim / (lim + ss), 0.0)
+        ddiv = (div_new - div_old) / dt if dt > 0 else np.zeros_like(div_new)
+        a_src = xi * np.maximum(-ddiv, 0.0)
+        h2a = h * h * a_src
+        loc = np.where(h2a > 0, alpha_max * h2a / (vsig * vsig + h2a), 0.0)
+        tau = np.where(vsig > 0, h / (2.0 * ell * vsig), np.inf)
+        decayed = loc + (alpha_old - loc) * np.exp(-dt / tau)
+    new = np.where(alpha_old < loc, loc, decayed)
+    return np.clip(new, alpha_min, alpha_max)

@@ -66,8 +66,9 @@ def build_terms(scene) -> list:
 
     k = scene.kernel
     grad_h = k.smoothing == "adaptive" and k.adaptive_form == "grad_h"
-    fields = (("omega",) if grad_h else ()) + \
-        (("av_alpha", "av_alpha_rate") if scene.physics.av_switch != "none" else ())
+    switch = {"none": (), "morris_monaghan": ("av_alpha", "av_alpha_rate"),
+              "cullen_dehnen": ("av_alpha", "div_v")}[scene.physics.av_switch]
+    fields = (("omega",) if grad_h else ()) + switch
     terms = [Hydro(fields)]
     ph = scene.physics
     if ph.viscosity == "constant" or (ph.viscosity == "shakura_sunyaev" and ph.alpha_ss > 0):
