@@ -24,9 +24,11 @@ SETTINGS = [
     ["kernel.scheme=sph", "kernel.h=0.4"],
     ["kernel.scheme=sph", "kernel.h=0.4", "physics.conduction=1.0"],
     ["kernel.scheme=sph", "kernel.h=0.4", "physics.av_switch=morris_monaghan"],
+    ["kernel.scheme=sph", "kernel.h=0.4", "physics.av_switch=cullen_dehnen"],
     ["kernel.scheme=asph"],
     ["kernel.scheme=asph", "physics.conduction=1.0"],
     ["kernel.scheme=asph", "physics.av_switch=morris_monaghan"],
+    ["kernel.scheme=asph", "physics.av_switch=cullen_dehnen"],
     ["kernel.scheme=asph_gradh"],
     ["kernel.scheme=asph_gradh", "physics.conduction=1.0"],
 ]

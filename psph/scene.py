@@ -156,8 +156,7 @@ SCHEMA = {
                          doc="av_switch: the floor alpha_i decays to"),
         "av_decay": Key(NUMBER, 0.1, in_range(0.0, 1.0, lo_open=True),
                         doc="av_switch: alpha_i decays on tau_i = h_i / (av_decay c_i) "
-                            "(morris_monaghan) or h_i / (av_decay v_sig,i) (cullen_dehnen, "
-                            "their 2 ell = 0.1)"),
+                            "(morris_monaghan) or h_i / (av_decay v_sig,i) (cullen_dehnen)"),
         "conduction": Key(NUMBER, 0.0, non_negative,
                           doc="artificial conduction alpha_u (Price 2008); 0: off"),
         "viscosity": Key(str, "none", choices=("none", "constant", "shakura_sunyaev"),
