@@ -41,6 +41,13 @@ FIELD_TYPES = {
     "dt_limit": (np.float64, 1),
     "neighbour_level": (np.int64, 1),
     "density_rate": (np.float64, 1),
+    # adaptive h, grad-h form (psph.physics.asph): Omega_i of eq. A22
+    "omega": (np.float64, 1),
+    # artificial-viscosity switch (Morris & Monaghan 1997): alpha_i and d alpha_i / dt
+    "av_alpha": (np.float64, 1),
+    "av_alpha_rate": (np.float64, 1),
+    # Cullen & Dehnen (2010) switch: div v of the last force evaluation
+    "div_v": (np.float64, 1),
 }
 
 #: fields every run has

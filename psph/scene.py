@@ -68,14 +68,27 @@ NUMBER = (int, float)
 #: gasper_paper: GASPHER exactly as the paper prints it, j = i excluded (eq. A10,
 #:   i != j) and eq. 8's 1D factor 2/(sqrt(pi) h) (densities twice the physical
 #:   ones in 1D, same dynamics as "unit").
+#: asph: adaptive SPH, the cubic spline with h_i from rho_i h_i^d = m_i eta^d (eq. A14/A17)
+#:   and the symmetrised kernel W_ij = (W(h_i) + W(h_j)) / 2 (eq. A19);
+#: asph_gradh: the same h, with the conservative grad-h force (eq. A22).
 SCHEMES = {
-    "sph": {"type": "cubic", "self_term": "include", "normalisation": "unit"},
-    "gasper": {"type": "gasper", "self_term": "volume", "normalisation": "unit"},
-    "gasper_paper": {"type": "gasper", "self_term": "exclude", "normalisation": "printed"},
+    "sph": {"type": "cubic", "self_term": "include", "normalisation": "unit",
+            "smoothing": "constant"},
+    "asph": {"type": "cubic", "self_term": "include", "normalisation": "unit",
+             "smoothing": "adaptive", "adaptive_form": "symmetrised"},
+    "asph_gradh": {"type": "cubic", "self_term": "include", "normalisation": "unit",
+                   "smoothing": "adaptive", "adaptive_form": "grad_h"},
+    "gasper": {"type": "gasper", "self_term": "volume", "normalisation": "unit",
+               "smoothing": "constant"},
+    "gasper_paper": {"type": "gasper", "self_term": "exclude", "normalisation": "printed",
+                     "smoothing": "constant"},
 }
 
 #: the [kernel] keys a scheme sets
-SCHEME_KEYS = ("type", "self_term", "normalisation")
+SCHEME_KEYS = ("type", "self_term", "normalisation", "smoothing", "adaptive_form")
+
+#: kernels adaptive h accepts: the compact ones (their support is a fixed multiple of h)
+ADAPTIVE_KERNELS = ("cubic", "quintic", "wendland_c2", "wendland_c4")
 
 SCHEMA = {
     "scene": {
@@ -89,10 +102,26 @@ SCHEMA = {
     },
     "kernel": {
         "scheme": Key(str, "none", choices=("none",) + tuple(SCHEMES),
-                      doc="sets type, self_term and normalisation together (SCHEMES); "
+                      doc="sets type, self_term, normalisation, smoothing and "
+                          "adaptive_form together (SCHEMES); "
                           "keys given beside it override it; none: the keys alone"),
         "type": Key(str, "gasper", choices=tuple(KERNELS)),
-        "h": Key(NUMBER, check=positive, doc="smoothing length (constant for SPH and GASPHER)"),
+        "h": Key(NUMBER, check=positive,
+                 doc="smoothing length (constant for SPH and GASPHER; the starting guess "
+                     "with smoothing = 'adaptive')"),
+        "smoothing": Key(str, "constant", choices=("constant", "adaptive"),
+                         doc="constant h, or adaptive h_i from rho_i h_i^d = m_i eta^d "
+                             "(eq. A14/A17; compact kernels only)"),
+        "eta": Key(NUMBER, 1.2, positive,
+                   doc="adaptive h: h_i = eta (m_i / rho_i)^(1/d), h in units of the "
+                       "particle's own spacing"),
+        "h_tolerance": Key(NUMBER, 1e-8, in_range(0.0, 1e-2, lo_open=True),
+                           doc="adaptive h: the Newton solve stops when |dh| <= h_tolerance h"),
+        "h_iterations": Key(int, 100, in_range(1, 10_000),
+                            doc="adaptive h: iterations of the solve before the run stops"),
+        "adaptive_form": Key(str, "symmetrised", choices=("symmetrised", "grad_h"),
+                             doc="adaptive h: symmetrised kernel (eq. A19) or the grad-h "
+                                 "force (eq. A22)"),
         "cutoff": Key(NUMBER, 4.0, in_range(1.0, 20.0, lo_open=True),
                       doc="truncation radius l in units of h (Gaussian, GASPHER; the compact "
                           "kernels have their own support: cubic, Wendland 2, quintic 3)"),
@@ -119,6 +148,17 @@ SCHEMA = {
         "alpha": Key(NUMBER, 1.0, non_negative),
         "beta": Key(NUMBER, 2.0, non_negative),
         "xi": Key(NUMBER, 0.1, positive, doc="softening of mu_ij in units of h"),
+        "av_switch": Key(str, "none", choices=("none", "morris_monaghan", "cullen_dehnen"),
+                         doc="per-particle alpha_i evolved in time between alpha_min and "
+                             "alpha (Morris & Monaghan 1997; Cullen & Dehnen 2010); none: "
+                             "alpha everywhere"),
+        "alpha_min": Key(NUMBER, 0.1, non_negative,
+                         doc="av_switch: the floor alpha_i decays to"),
+        "av_decay": Key(NUMBER, 0.1, in_range(0.0, 1.0, lo_open=True),
+                        doc="av_switch: alpha_i decays on tau_i = h_i / (av_decay c_i) "
+                            "(morris_monaghan) or h_i / (av_decay v_sig,i) (cullen_dehnen)"),
+        "conduction": Key(NUMBER, 0.0, non_negative,
+                          doc="artificial conduction alpha_u (Price 2008); 0: off"),
         "viscosity": Key(str, "none", choices=("none", "constant", "shakura_sunyaev"),
                          doc="physical shear viscosity (Flebbe et al. 1994, eq. A5-A8)"),
         "nu": Key(NUMBER, 0.0, non_negative, doc="kinematic viscosity for viscosity = constant"),
@@ -440,8 +480,56 @@ def _apply_scheme(kernel: dict, given: dict, source: str) -> None:
                          "term, or drop self_term")
 
 
+def _adaptive_checks(d: dict, source: str) -> None:
+    """Adaptive h: a compact kernel with its self term, eta above the self-term floor,
+    one global time step."""
+    k = d["kernel"]
+    if k["smoothing"] != "adaptive":
+        return
+    dim = d["scene"]["dimension"]
+    if k["type"] not in ADAPTIVE_KERNELS:
+        raise SceneError(f"{source}: [kernel] smoothing = 'adaptive' with type = "
+                         f"{k['type']!r}: adaptive h needs a compact kernel, one of "
+                         f"{', '.join(map(repr, ADAPTIVE_KERNELS))} (scheme = 'asph' sets "
+                         "the cubic spline)")
+    if k["self_term"] not in ("auto", "include"):
+        raise SceneError(f"{source}: [kernel] smoothing = 'adaptive' with self_term = "
+                         f"{k['self_term']!r}: rho h^d = m eta^d is solved with the self "
+                         "term included; use self_term = 'auto' or 'include'")
+    w0 = float(KERNELS[k["type"]](dim).w(np.zeros(1), 1.0)[0])
+    eta_min = w0 ** (1.0 / dim)
+    if not k["eta"] > eta_min:
+        raise SceneError(f"{source}: [kernel] eta = {k['eta']!r}: with kernel {k['type']!r} "
+                         f"in {dim}D eta must exceed {eta_min:.4g} (below it the self term "
+                         "alone holds rho h^d > m eta^d and h has no solution); about 1.2 is "
+                         "usual")
+    if d["time"]["block_steps"]:
+        raise SceneError(f"{source}: [kernel] smoothing = 'adaptive' with [time] block_steps "
+                         "= true: adaptive h runs with one global time step; set "
+                         "time.block_steps = false")
+
+
+def _switch_checks(d: dict, source: str) -> None:
+    """The viscosity switch and conduction: what they need to run."""
+    ph = d["physics"]
+    if ph["av_switch"] != "none":
+        if ph["artificial_viscosity"] == "none":
+            raise SceneError(f"{source}: [physics] av_switch = {ph['av_switch']!r} with "
+                             "artificial_viscosity = 'none': a switch needs a viscosity to "
+                             "switch; set artificial_viscosity = 'monaghan'")
+        if not ph["alpha_min"] <= ph["alpha"]:
+            raise SceneError(f"{source}: [physics] alpha_min = {ph['alpha_min']!r} exceeds "
+                             f"alpha = {ph['alpha']!r} (the switch's ceiling): lower alpha_min")
+    if (ph["av_switch"] != "none" or ph["conduction"] > 0) and d["time"]["block_steps"]:
+        raise SceneError(f"{source}: [physics] av_switch / conduction with [time] block_steps "
+                         "= true: they run with one global time step; set "
+                         "time.block_steps = false")
+
+
 def _cross_checks(d: dict, source: str) -> None:
     dim = d["scene"]["dimension"]
+    _adaptive_checks(d, source)
+    _switch_checks(d, source)
     axes = ("x", "y", "z")[:dim]
     for a in d["boundaries"]["periodic"]:
         if a not in axes:
