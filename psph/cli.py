@@ -1,4 +1,4 @@
-"""Command line: ``psph run | resume | compare | info | plot | report | bench [step]``.
+"""Command line: ``psph run | resume | compare | info | plot | report | bench [step | tradeoff]``.
 
 Errors the user can fix (a bad scene, a missing file, an unwritable output
 directory) print one line, ``psph: error: ...``, and exit with status 2.
@@ -148,6 +148,26 @@ def _parser() -> argparse.ArgumentParser:
                     "(default 10 / 40 / 100 in 1D / 2D / 3D)")
     bs.add_argument("--out", dest="step_out", default=None, metavar="DIR",
                     help="directory for the JSON (default: bench's --out, benchmarks/results)")
+    bt = bsub.add_parser("tradeoff", help="error figures against cost per kernel, l and h/dx",
+                         description="For each kernel, cutoff l (Gaussian and GASPHER only) and "
+                         "h/dx: Sod L1(rho), the linear sound speed in 1D and 3D and the lattice "
+                         "density bias, against the 3D step's CPU time, neighbours and memory "
+                         "per particle; tradeoff.csv, a sidecar .txt and Pareto plots into --out "
+                         "(docs/tradeoff.md).")
+    bt.add_argument("--quick", dest="tradeoff_quick", action="store_true",
+                    help="tiny problems (seconds a point), written to tradeoff_quick.*")
+    bt.add_argument("--kernels", nargs="+", metavar="K",
+                    help="cubic quintic wendland_c2 wendland_c4 gaussian gasper gasper_paper "
+                    "(default: all; gasper = volume self term, gasper_paper = the paper's form)")
+    bt.add_argument("--cutoffs", nargs="+", type=_time, metavar="L",
+                    help="truncation l of the Gaussian and GASPHER in h (default 2 3 4 6 8 10)")
+    bt.add_argument("--h-over-dx", nargs="+", type=_time, metavar="R", dest="h_over_dx",
+                    help="smoothing length over particle spacing (default 1 1.5 2 3)")
+    bt.add_argument("--out", dest="tradeoff_out", default=None, metavar="DIR",
+                    help="directory for the CSV, .txt and plots (default: bench's --out, "
+                    "benchmarks/results)")
+    bt.add_argument("--img", default=None, metavar="DIR",
+                    help="directory for the Pareto plots (default: the --out directory)")
     return p
 
 
@@ -196,6 +216,7 @@ def main(argv=None) -> int:
             args = _parser().parse_args(argv)
     else:
         args = _parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)   # what a benchmark records
     old = _catch_stop_signals_early() if args.command in ("run", "resume") else {}
     try:
         return _main(args)
@@ -269,6 +290,8 @@ def _dispatch(args) -> int:
         return 0
     if args.command == "bench" and args.bench_command == "step":
         return _bench_step(args)
+    if args.command == "bench" and args.bench_command == "tradeoff":
+        return _bench_tradeoff(args)
     if args.command == "bench":
         from psph.bench import run_loop_benchmark
         run_loop_benchmark(quick=args.quick, out_dir=args.out)
@@ -286,6 +309,20 @@ def _bench_step(args) -> int:
                          + ", ".join(map(repr, KERNELS)))
     run_step_benchmark(args.dim, args.n, args.kernel, args.cutoff, args.steps, args.neighbours,
                        args.step_out or args.out)
+    return 0
+
+
+def _bench_tradeoff(args) -> int:
+    from psph.bench_tradeoff import TradeoffError, points, run_tradeoff
+    from psph.scene import SceneError
+
+    out = args.tradeoff_out or args.out
+    try:
+        points(args.kernels, args.cutoffs, args.h_over_dx)   # every bad argument before any run
+    except TradeoffError as exc:
+        raise SceneError(str(exc)) from None
+    run_tradeoff(args.kernels, args.cutoffs, args.h_over_dx, quick=args.quick or args.tradeoff_quick,
+                 out_dir=out, img_dir=args.img or out, command=" ".join(["psph"] + args.argv))
     return 0
 
 
