@@ -2,6 +2,7 @@
 
     PYTHONPATH=. python benchmarks/tradeoff.py              # every point: ~1 h on a loaded 2-core machine
     PYTHONPATH=. python benchmarks/tradeoff.py --plot-only  # redraw the plots from the CSV
+    PYTHONPATH=. python benchmarks/tradeoff.py --table      # the CSV as docs/tradeoff.md's table
     PYTHONPATH=. python benchmarks/tradeoff.py --kernels cubic gasper --cutoffs 3 --h-over-dx 1 2
 
 Writes benchmarks/results/tradeoff.csv (one row per point, its header and
@@ -16,7 +17,7 @@ import argparse
 import os
 import sys
 
-from psph.bench_tradeoff import pareto_plots, read_rows, run_tradeoff
+from psph.bench_tradeoff import front_table, markdown_table, pareto_plots, read_rows, run_tradeoff
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "benchmarks", "results")
@@ -31,8 +32,15 @@ def main(argv=None):
     p.add_argument("--h-over-dx", nargs="+", type=float, dest="h_over_dx")
     p.add_argument("--plot-only", action="store_true",
                    help="redraw the plots from benchmarks/results/tradeoff.csv")
+    p.add_argument("--table", action="store_true",
+                   help="print the CSV as the Markdown table of docs/tradeoff.md and each front")
     a = p.parse_args(argv)
     stem = "tradeoff_quick" if a.quick else "tradeoff"
+    if a.table:
+        rows = read_rows(os.path.join(RESULTS, stem + ".csv"))
+        print(markdown_table(rows))
+        print(front_table(rows))
+        return 0
     if a.plot_only:
         for path in pareto_plots(read_rows(os.path.join(RESULTS, stem + ".csv")), IMG, stem):
             print(f"wrote {path}")

@@ -21,8 +21,9 @@ Error figures, each from psph's own analysis code:
 
 Cost, from :func:`psph.bench_step.measure_step` (the ``psph bench step``
 scene: 3D jittered periodic lattice of 20^3 particles, hydro + Monaghan AV,
-fixed h): the median over the timed steps of the thread's CPU time per
-particle, the mean neighbours per particle and the peak memory per particle.
+fixed h), each point in a fresh process: the median over the timed steps of
+the thread's CPU time per particle, the mean neighbours per particle and the
+peak memory per particle.
 
 The 3D figures need the support inside half the 20^3 box: points whose support
 exceeds :data:`MAX_SUPPORT_3D` spacings (more than ~3000 neighbours) leave
@@ -201,9 +202,31 @@ def wave_speed(kernel, cutoff, ratio, dim, n):
                              normalisation=v["normalisation"])
 
 
-def step_cost(kernel, cutoff, ratio, k, steps):
+def step_cost(kernel, cutoff, ratio, k, steps, isolate=True):
     """Cost of the ``psph bench step`` scene (3D, k^3 particles) at h = ratio dx: the record
-    of :func:`psph.bench_step.measure_step` (median thread CPU time of ``steps`` steps)."""
+    of :func:`psph.bench_step.measure_step` (median thread CPU time of ``steps`` steps).
+
+    ``isolate`` runs it in a fresh Python process: in one process that has run
+    other points, the heap's freed blocks are reused and the peak RSS above the
+    baseline (the memory figure) reads near zero for the small supports.
+    """
+    if isolate:
+        import json
+        import subprocess
+
+        code = ("import json, sys; from psph.bench_tradeoff import step_cost; "
+                f"r = step_cost({kernel!r}, {cutoff!r}, {ratio!r}, {k!r}, {steps!r}, False); "
+                "r.pop('per_step'); print(json.dumps(r))")
+        env = dict(os.environ)
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in
+                                                       env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              env=env)
+        if done.returncode != 0:
+            raise RuntimeError("the cost process failed: "
+                               + (done.stderr.strip().splitlines() or ["no message"])[-1])
+        return json.loads(done.stdout.strip().splitlines()[-1])
     from psph.bench import _UNIT_BALL
     from psph.bench_step import measure_step, step_scene
     from psph.scene import resolve
@@ -438,3 +461,44 @@ def pareto_plots(rows, img_dir, stem="tradeoff"):
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+# -- tables for docs/tradeoff.md ---------------------------------------------
+
+def _g(v, digits=3):
+    return "" if not isinstance(v, float) or math.isnan(v) else f"{v:.{digits}g}"
+
+
+def _label(r):
+    l = f", l = {r['cutoff_l']:g}" if math.isfinite(r["cutoff_l"]) else ""
+    return f"{r['kernel']}{l}, h = {r['h_over_dx']:g} dx"
+
+
+def markdown_table(rows) -> str:
+    """Every row of a tradeoff CSV as a Markdown table (errors signed, as measured)."""
+    out = ["| kernel | l | h/dx | support (dx) | neighbours (3D) | cost (us / particle-step) "
+           "| bytes / particle | Sod L1(rho) | c/c0 - 1 (1D) | c/c0 - 1 (3D) | bias (1D) "
+           "| bias (3D) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        cost = r["cost_s_per_particle_step"]
+        out.append("| " + " | ".join([
+            r["kernel"], _g(r["cutoff_l"]), _g(r["h_over_dx"]), _g(r["support_dx"]),
+            _g(r["neighbours_per_particle"], 4), _g(cost * 1e6 if math.isfinite(cost) else cost),
+            _g(r["bytes_per_particle"], 4), _g(r["sod_l1_rho"]), _g(r["wave_1d"] - 1.0, 2),
+            _g(r["wave_3d"] - 1.0, 2), _g(r["bias_1d"], 2), _g(r["bias_3d"], 2)]) + " |")
+    return "\n".join(out)
+
+
+def front_table(rows) -> str:
+    """Each figure's Pareto front (error against 3D cost), cheapest first."""
+    out = []
+    for name, (column, error, label) in FIGURES.items():
+        use = [r for r in rows if math.isfinite(r[column])
+               and math.isfinite(r["cost_s_per_particle_step"])]
+        cost = [r["cost_s_per_particle_step"] for r in use]
+        err = [error(r[column]) for r in use]
+        out.append(f"{label}:")
+        for i in pareto_front(cost, err):
+            out.append(f"  {_label(use[i]):34s} cost {cost[i] * 1e6:7.3g} us  error {err[i]:.3g}")
+    return "\n".join(out)
