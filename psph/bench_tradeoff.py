@@ -437,11 +437,13 @@ def pareto_plots(rows, img_dir, stem="tradeoff"):
         front = pareto_front(cost, err)
         ax.step([cost[i] for i in front], [err[i] for i in front], where="post", color="k",
                 lw=1, alpha=0.6)
-        for i in front:
+        for n, i in enumerate(front):
             r = use[i]
             l = f" l={r['cutoff_l']:g}" if math.isfinite(r["cutoff_l"]) else ""
+            # alternate above / below: neighbouring front points are often close
             ax.annotate(f"{r['kernel']}{l} h={r['h_over_dx']:g}dx", (cost[i], err[i]),
-                        fontsize=7, xytext=(4, 3), textcoords="offset points")
+                        fontsize=7, xytext=(5, 4 if n % 2 == 0 else -11),
+                        textcoords="offset points")
             ax.scatter(cost[i], err[i], facecolor="none", edgecolor="k", s=90, lw=1)
         for k, c in colours.items():
             if any(r["kernel"] == k for r in use):
