@@ -468,7 +468,17 @@ class Simulation:
         perm), ``srt`` the owned-then-ghost fields in the grid's order, ``where`` the sorted
         rows of the owned particles and ``perm`` the owned rows in sorted order."""
         s = self.store
-        ghosts = self.domain.ghost_import(owned, self.cutoff)
+        try:
+            ghosts = self.domain.ghost_import(owned, self.cutoff)
+        except ValueError as exc:
+            if "periodic length" not in str(exc):
+                raise
+            # adaptive h widened the cutoff past a period (only one image is tried)
+            raise SimulationError(
+                f"the neighbour search reaches {self.cutoff:g} at t = {self.time:.6g}, more "
+                f"than a periodic length of the box ({exc}): the smoothing lengths have "
+                "grown to the box size; enlarge the periodic box (more particles) or lower "
+                "kernel.eta") from None
         ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned}
         try:
             grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,

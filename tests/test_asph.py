@@ -276,3 +276,18 @@ def test_adaptive_resume_is_bitwise_identical_to_a_straight_run(tmp_path):
         assert a.arrays[key].tobytes() == b.arrays[key].tobytes(), key
     # h did adapt: the shock compressed some particles' h
     assert np.ptp(a.arrays["smoothing_length"]) > 0.05 * a.arrays["smoothing_length"].max()
+
+
+def test_h_grown_past_the_periodic_box_stops_with_the_fix(tmp_path):
+    # given a periodic 1D lattice of 8 particles whose eta makes 2 h (with the ghost
+    # margin) longer than the box, then the run stops in one line naming the fix
+    from psph.simulation import Simulation, SimulationError
+
+    path = tmp_path / "lat.toml"
+    path.write_text('[scene]\nname = "lat"\ndimension = 1\nend_time = 1.0\n'
+                    '[kernel]\nscheme = "asph"\nh = 0.1\neta = 3.5\n'
+                    '[boundaries]\nperiodic = ["x"]\n'
+                    '[setup]\nkind = "lattice"\nn_per_axis = 8\n')
+    with pytest.raises(SimulationError, match="more than a periodic length of the box .*"
+                       "enlarge the periodic box .* or lower kernel.eta"):
+        Simulation(load_scene(path)).step()

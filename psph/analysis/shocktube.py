@@ -150,12 +150,32 @@ def _moving_mask(snap: Snapshot, n_fixed: int) -> np.ndarray:
     return mask
 
 
+def kernel_weight(scene: dict) -> float:
+    """The integral of the run's kernel: 2 for GASPHER's printed 1D normalisation
+    (eq. 8 as printed), whose densities and pressures are twice the physical ones
+    (the dynamics are the same, docs/method.md); 1 for every other kernel."""
+    from psph.kernels import get_kernel
+
+    k = scene.get("kernel", {})
+    if k.get("type") != "gasper" or k.get("normalisation", "unit") == "unit":
+        return 1.0
+    dim = int(scene.get("scene", {}).get("dimension", 1))
+    cutoff = float(k.get("cutoff", 4.0))
+    return (get_kernel("gasper", dim, cutoff, k["normalisation"]).norm
+            / get_kernel("gasper", dim, cutoff, "unit").norm)
+
+
 def _field(snap: Snapshot, name: str, gamma: float) -> np.ndarray:
+    """The physical value of a compared quantity (density and pressure over the
+    kernel's weight, :func:`kernel_weight`)."""
     f = snap.fields
     if name == "velocity":
         return f["velocity"][:, 0]
+    weight = kernel_weight(snap.scene)
     if name == "pressure" and "pressure" not in f:
-        return (gamma - 1.0) * f["density"] * f["internal_energy"]
+        return (gamma - 1.0) * f["density"] * f["internal_energy"] / weight
+    if name in ("density", "pressure") and weight != 1.0:
+        return f[name] / weight
     return f[name]
 
 
@@ -243,7 +263,7 @@ def l1_errors(snap: Snapshot, window=None, sol: RiemannSolution | None = None) -
     n = int(np.count_nonzero(sel))
     if n == 0:
         raise ValueError(f"no moving particle lies in the window [{a:.6g}, {b:.6g}]")
-    volume = snap.fields["mass"][sel] / snap.fields["density"][sel] / _cross_section(scene)
+    volume = snap.fields["mass"][sel] / _field(snap, "density", gamma)[sel] / _cross_section(scene)
     exact_at = dict(zip(("density", "velocity", "pressure", "internal_energy"),
                         sol.sample(x[sel], snap.time)))
     exact_grid = dict(zip(("density", "velocity", "pressure", "internal_energy"),
@@ -279,7 +299,7 @@ def measured_shock_position(snap: Snapshot, sol: RiemannSolution | None = None) 
     threshold = 0.5 * (sol.rho_r + sol.rho_star_r)
     moving = _moving_mask(snap, _walls(scene))
     x = snap.fields["position"][moving, 0]
-    rho = snap.fields["density"][moving]
+    rho = _field(snap, "density", 0.0)[moving]
     if scene["setup"]["kind"] == "shock_tube_3d":
         x, rho = _layer_profile(scene["setup"], x, rho)
     order = np.argsort(x, kind="stable")
@@ -406,6 +426,15 @@ def compare_plot(snap: Snapshot, png_path, sol: RiemannSolution | None = None,
     return os.fspath(png_path)
 
 
+def _adaptive_h(snap: Snapshot) -> str:
+    """For adaptive h: the scene's h is the initial one; say so and give the snapshot's."""
+    if snap.scene.get("kernel", {}).get("smoothing", "constant") != "adaptive":
+        return ""
+    h = snap.fields["smoothing_length"][_moving_mask(snap, _walls(snap.scene))]
+    return (f" initially (adaptive; now {float(np.min(h)):.6g} to {float(np.max(h)):.6g}, "
+            f"median {float(np.median(h)):.6g}; shock offsets below in the initial h)")
+
+
 def format_report(snap: Snapshot, errors: dict, shock: dict | None) -> str:
     """The text ``psph compare`` prints.
 
@@ -428,13 +457,17 @@ def format_report(snap: Snapshot, errors: dict, shock: dict | None) -> str:
         f"snapshot   {snap.path}",
         f"scene      {name}  ({scene['setup']['kind']}, gamma = "
         f"{float(scene['eos']['gamma']):.6g})",
-        f"kernel     {kernel}, h = {h:.6g}",
+        f"kernel     {kernel}, h = {h:.6g}" + _adaptive_h(snap),
         f"time       t = {snap.time:.6g}  (step {snap.step})",
         f"particles  {snap.n_particles} ({n_moving} moving), {errors['n_particles']} in the window",
         f"window     [{a:.6g}, {b:.6g}]  (length {b - a:.6g})",
         f"L1 errors  sum (m/rho)|q - q_exact| / ({norm} * mean |q_exact|)",
     ]
     lines += [f"  {q:<16s} {errors[q]:.4e}" for q in QUANTITIES]
+    if kernel_weight(scene) != 1.0:
+        lines.append(f"note       densities and pressures compared at 1/{kernel_weight(scene):g} "
+                     "of the stored ones (GASPHER's printed 1D normalisation stores "
+                     f"{kernel_weight(scene):g} times the physical values)")
     if shock is None:
         lines.append("shock      none (the right wave is a rarefaction)")
     elif not math.isfinite(shock["measured"]):
