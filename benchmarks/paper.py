@@ -7,7 +7,9 @@ For each test and scheme it runs ``psph run jobs/<test>.toml --set kernel.scheme
 (with ``--preset quick`` under ``--quick``; under ``mpirun -n N`` with ``--ranks N``)
 into ``runs/paper/<test>_<scheme>[_quick]/``, unless that directory already holds a
 finished run of the same resolved scene (``--rerun`` runs it again).  A scheme is only
-a name passed to the scene: any scheme ``psph.scene.SCHEMES`` accepts runs here.
+a name passed to the scene: any scheme ``psph.scene.SCHEMES`` accepts runs here, and
+``<scheme>+mm``, ``+cd``, ``+conduction`` add the Morris-Monaghan or Cullen-Dehnen
+viscosity switch or artificial conduction (alpha_u = 1), e.g. ``sph+mm+conduction``.
 
 - Shock tubes (jobs/sod_a.toml and jobs/sod_b.toml: paper B1's two Sod variants;
   jobs/blast.toml: B2's blast wave), the paper's layout (2001 particles, h = dx):
@@ -86,9 +88,34 @@ def _parser():
     return p
 
 
+#: what may follow a scheme after "+": the viscosity switches and artificial conduction
+#: (docs/method.md), e.g. --schemes sph,sph+conduction,asph_gradh+mm+conduction
+VARIANTS = {"mm": ["physics.av_switch=morris_monaghan"],
+            "cd": ["physics.av_switch=cullen_dehnen"],
+            "conduction": ["physics.conduction=1.0"]}
+
+
+def _overrides(scheme):
+    """``--set`` assignments of a scheme name with its variants, e.g. ``sph+mm``."""
+    base, *variants = scheme.split("+")
+    sets = [f"kernel.scheme={base}"]
+    for v in variants:
+        sets += VARIANTS[v]
+    return sets
+
+
+def _known(name, allowed):
+    base, *variants = name.split("+")
+    return base in allowed and all(v in VARIANTS for v in variants)
+
+
 def _split(text, allowed, what):
     names = [s.strip() for s in text.split(",") if s.strip()]
-    bad = [s for s in names if s not in allowed]
+    if what == "schemes":
+        bad = [s for s in names if not _known(s, allowed)]
+        allowed = tuple(allowed) + tuple(f"<scheme>+{v}" for v in VARIANTS)
+    else:
+        bad = [s for s in names if s not in allowed]
     if bad or not names:
         raise SystemExit(f"paper.py: error: --{what} {text!r}: accepted values are "
                          + ", ".join(allowed))
@@ -96,7 +123,7 @@ def _split(text, allowed, what):
 
 
 def _scene_args(test, scheme, quick):
-    args = ["--set", f"kernel.scheme={scheme}"]
+    args = [a for s in _overrides(scheme) for a in ("--set", s)]
     if quick:
         args += ["--preset", "quick"]
     return args
@@ -106,7 +133,7 @@ def _resolved(test, scheme, quick):
     """The resolved scene text the run would write (to recognise a finished run)."""
     path, _ = TESTS[test]
     scene = load_scene(os.path.join(ROOT, path), "quick" if quick else None,
-                       [f"kernel.scheme={scheme}"])
+                       _overrides(scheme))
     return scene.to_toml()
 
 
