@@ -136,6 +136,10 @@ SCHEMA = {
                                   "(itself not counted) stops the run; with physics."
                                   "isolated_particles = 'ballistic' one with none is exempt; "
                                   "0: off"),
+        "neighbour_cap": Key(int, 0, non_negative,
+                             doc="sum over each particle's K nearest neighbours inside the "
+                                 "cutoff, the pair set symmetrised (the paper's section 5.3: "
+                                 "40 in 3D); 0: every neighbour inside the cutoff"),
     },
     "eos": {
         "type": Key(str, "ideal", choices=("ideal", "isothermal")),
@@ -526,10 +530,29 @@ def _switch_checks(d: dict, source: str) -> None:
                          "time.block_steps = false")
 
 
+def _cap_checks(d: dict, source: str) -> None:
+    """The neighbour cap runs with the constant-h hydro loops only."""
+    cap = d["kernel"]["neighbour_cap"]
+    if not cap:
+        return
+    ph = d["physics"]
+    clashes = [(d["kernel"]["smoothing"] == "adaptive", "kernel.smoothing = 'adaptive'"),
+               (ph["av_switch"] != "none", f"physics.av_switch = {ph['av_switch']!r}"),
+               (ph["conduction"] > 0, "physics.conduction > 0"),
+               (ph["viscosity"] != "none", f"physics.viscosity = {ph['viscosity']!r}"),
+               (d["time"]["block_steps"], "time.block_steps = true")]
+    for clash, what in clashes:
+        if clash:
+            raise SceneError(f"{source}: [kernel] neighbour_cap = {cap} with {what}: the cap "
+                             "runs with constant h, the constant-alpha viscosity, no physical "
+                             "viscosity and one global time step; drop one of the two")
+
+
 def _cross_checks(d: dict, source: str) -> None:
     dim = d["scene"]["dimension"]
     _adaptive_checks(d, source)
     _switch_checks(d, source)
+    _cap_checks(d, source)
     axes = ("x", "y", "z")[:dim]
     for a in d["boundaries"]["periodic"]:
         if a not in axes:

@@ -30,6 +30,7 @@ from psph.physics.asph import FORMS as ADAPTIVE_FORMS, GRAD_H, NOT_CONVERGED, OU
     SYMMETRISED
 from psph.physics.asph import (density_symmetrised, hydro_forces_variable_h, omega_grad_h,
                                solve_smoothing_lengths)
+from psph.physics.capped import cap_radii2, density_capped, hydro_forces_capped
 from psph.physics.density import density_sum, volume_self_term
 from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
 from psph.physics.hydro import AV_FORMS, hydro_forces
@@ -92,6 +93,8 @@ class Physics:
     alpha_min: float = 0.1
     av_decay: float = 0.1
     conduction: float = 0.0
+    #: the paper's neighbour cap (psph.physics.capped): K nearest, symmetrised; 0: off
+    neighbour_cap: int = 0
 
     @property
     def general_loop(self) -> bool:
@@ -132,6 +135,7 @@ class Physics:
             alpha_min=scene.physics.alpha_min,
             av_decay=scene.physics.av_decay,
             conduction=scene.physics.conduction,
+            neighbour_cap=k.neighbour_cap,
         )
 
 
@@ -342,7 +346,13 @@ class Simulation:
                           grid.cell_start, grid.dims, grid.offsets)
 
         self.hydro.count("density")
-        if not ph.adaptive:
+        if ph.neighbour_cap:
+            r2cap = self._cap_radii(targets, perm, grid, srt)
+            rho, nngb = density_capped(targets, srt["position"], srt["mass"],
+                                       srt["smoothing_length"], r2cap, grid.cell_coord,
+                                       grid.cell_start, grid.dims, grid.offsets, k.code, k.dim,
+                                       k.norm, k.support, k.self_term)
+        elif not ph.adaptive:
             rho, nngb = density_sum(targets, srt["position"], srt["mass"],
                                     srt["smoothing_length"], grid.cell_coord, grid.cell_start,
                                     grid.dims, grid.offsets, k.code, k.dim, k.norm, k.support,
@@ -402,6 +412,11 @@ class Simulation:
                                     sorted_field("div_v"))
             elif ph.av_switch:
                 self._switch_rate(perm, divv)
+        elif ph.neighbour_cap:
+            acc_t, dudt_t, vsig = hydro_forces_capped(
+                targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
+                rho_s, p_s, c_s, r2cap, grid.cell_coord, grid.cell_start, grid.dims,
+                grid.offsets, k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta, ph.xi)
         else:
             acc_t, dudt_t, vsig = hydro_forces(
                 targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
@@ -462,6 +477,18 @@ class Simulation:
             s["smoothing_length"][perm], getattr(self, "drift_dt", 0.0), self.dim, ph.alpha,
             ph.alpha_min, 0.5 * ph.av_decay)
         s["div_v"][perm] = div_new
+
+    def _cap_radii(self, targets, perm, grid, srt) -> np.ndarray:
+        """The neighbour cap's R^2 of every sorted row: the owned ones' from their
+        neighbours, the ghosts' from their owners (one more ghost exchange)."""
+        s = self.store
+        ph = self.physics
+        r2 = np.empty(s.n)
+        r2[perm] = cap_radii2(targets, srt["position"], srt["smoothing_length"],
+                              grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
+                              ph.kernel.support, ph.neighbour_cap)
+        ghosts = self.domain.ghost_update({"cap_radius2": r2})["cap_radius2"]
+        return np.ascontiguousarray(np.concatenate((r2, ghosts))[grid.order])
 
     def _neighbour_set(self, owned):
         """Ghost exchange 1 and the cell grid at ``self.cutoff``: (ghosts, grid, srt, where,

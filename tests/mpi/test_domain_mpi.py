@@ -66,6 +66,17 @@ def test_tube_is_bitwise_equal_to_the_serial_run(kernel):
 
 
 @pytest.mark.mpi
+def test_neighbour_cap_is_bitwise_equal_to_the_serial_run():
+    # given the 3D tube with GASPHER summing over its 40 nearest neighbours (R_j of the
+    # ghosts comes from their owners), when stepped on the ranks, then bitwise the serial run
+    from psph.decomposition.domain import MPIDomain
+
+    scene = tube("gasper", **{"kernel.neighbour_cap": 40})
+    ref = run(scene, 6)
+    assert_matches_serial(run(scene, 6, MPIDomain.for_scene(scene, world())), ref)
+
+
+@pytest.mark.mpi
 @pytest.mark.parametrize("layout", ["root", "single"])
 def test_all_on_rank0_and_empty_ranks_run(layout):
     # given every particle starting on rank 0 ("root": the first ORB moves them;
