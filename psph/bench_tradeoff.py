@@ -4,8 +4,8 @@ One point per (kernel, cutoff l, h / dx): l only for the Gaussian and GASPHER
 (the compact kernels have a fixed support: cubic and Wendland 2 h, quintic
 3 h).  ``gasper`` is the scheme of that name (GASPHER, volume self term),
 ``gasper_paper`` GASPHER as the paper prints it (j = i excluded, eq. 8's 1D
-factor).  The neighbour cap is "none" on every row: the cap mode (the paper's
-section 5.3) is not built yet.
+factor).  The neighbour cap is "none" on every row: the sweep does not run the cap
+mode (``[kernel] neighbour_cap``, the paper's section 5.3; docs/method.md measures it).
 
 Error figures, each from psph's own analysis code:
 
@@ -54,7 +54,7 @@ VARIANTS = {
 TRUNCATED = ("gaussian", "gasper", "gasper_paper")
 CUTOFFS = (2.0, 3.0, 4.0, 6.0, 8.0, 10.0)
 H_OVER_DX = (1.0, 1.5, 2.0, 3.0)
-#: only "none" exists: the neighbour-cap mode is not built
+#: the sweep runs without the neighbour cap ([kernel] neighbour_cap; docs/method.md)
 NEIGHBOUR_CAP = "none"
 
 #: problem sizes: full and --quick
@@ -355,7 +355,7 @@ def run_tradeoff(kernels=None, cutoffs=None, ratios=None, quick=False,
             f"python {machine['python']}, numpy {machine['numpy']}, numba {machine['numba']}",
             f"load average at start: {machine['load_average']}",
             "cost: 3D psph bench step scene, median thread CPU time per particle-step; "
-            "neighbour cap: none (the cap mode is not built)"]
+            "neighbour cap: none (the sweep does not run the cap mode)"]
     with open(txt_path, "w") as f:
         f.write("\n".join(head) + "\n")
     rows = []
