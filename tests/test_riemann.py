@@ -185,3 +185,55 @@ def test_invalid_states_are_errors(bad):
     args.update(bad)
     with pytest.raises(ValueError, match=next(iter(bad))):
         RiemannSolution(**args)
+
+
+#: the paper's tubes (jobs/sod_a.toml, sod_b.toml, blast.toml: gamma = 5/3, rho_L = 1,
+#: c_L = 1, at rest), as (rho_L, p_L, rho_R, p_R) with p = (gamma - 1) rho u
+PAPER_TUBES = {
+    "sod_a": (1.0, 0.6, 1.0 / 3.0, 0.1),
+    "sod_b": (1.0, 0.6, 1.0 / 3.0, 0.2),
+    "blast": (1.0, 0.6, 1.0, 0.00006),
+}
+
+
+@pytest.mark.parametrize("name", list(PAPER_TUBES))
+def test_paper_tube_star_state_satisfies_the_wave_relations(name):
+    # Toro publishes no star values for the paper's gamma = 5/3 tubes, so the
+    # solver's star state is checked against the five relations that fix it,
+    # written here from the conservation laws and not from the solver's
+    # pressure functions: the three Rankine-Hugoniot conditions across the right
+    # shock (in the shock frame) and, across the left rarefaction, the isentrope
+    # p / rho^gamma and the Riemann invariant u + 2 c / (gamma - 1).
+    g = 5.0 / 3.0
+    rho_l, p_l, rho_r, p_r = PAPER_TUBES[name]
+    sol = RiemannSolution(rho_l, 0.0, p_l, rho_r, 0.0, p_r, gamma=g)
+    assert (sol.left_wave, sol.right_wave) == ("rarefaction", "shock")
+    s = sol.wave_speeds()["right_shock"]
+    # then each relation holds to 1e-12 relative (round-off of the Newton root)
+    res = _rankine_hugoniot_residuals(rho_r, 0.0, p_r, sol.rho_star_r, sol.u_star,
+                                      sol.p_star, s, g)
+    assert max(res) < 1e-12, res
+    assert sol.p_star / sol.rho_star_l**g == pytest.approx(p_l / rho_l**g, rel=1e-12)
+    c_l, c_star = math.sqrt(g * p_l / rho_l), math.sqrt(g * sol.p_star / sol.rho_star_l)
+    assert sol.u_star + 2 * c_star / (g - 1) == pytest.approx(2 * c_l / (g - 1), rel=1e-12)
+    # and the star state lies strictly between the initial ones (a real wave pair)
+    assert p_r < sol.p_star < p_l and sol.u_star > 0.0
+
+
+@pytest.mark.parametrize("name", list(PAPER_TUBES))
+def test_sampled_rarefaction_fan_is_the_self_similar_one(name):
+    # inside the left fan the left-running characteristic through the origin is
+    # x / t = u - c, and u + 2 c / (gamma - 1) and p / rho^gamma keep their
+    # left-state values (Toro 2009, section 4.4): checked at 50 points, 1e-12
+    g = 5.0 / 3.0
+    rho_l, p_l, rho_r, p_r = PAPER_TUBES[name]
+    sol = RiemannSolution(rho_l, 0.0, p_l, rho_r, 0.0, p_r, gamma=g, x0=0.3)
+    t = 0.7
+    pos = sol.wave_positions(t)
+    x = np.linspace(pos["left_head"], pos["left_tail"], 52)[1:-1]
+    rho, u, p, _ = sol.sample(x, t)
+    c = np.sqrt(g * p / rho)
+    c_l = math.sqrt(g * p_l / rho_l)
+    np.testing.assert_allclose(u - c, (x - 0.3) / t, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(u + 2 * c / (g - 1), 2 * c_l / (g - 1), rtol=1e-12)
+    np.testing.assert_allclose(p / rho**g, p_l / rho_l**g, rtol=1e-12)
