@@ -26,6 +26,23 @@ def sorted_set(dim, n, kernel, h, k=1):
     return grid, pos[o].copy(), vel[o].copy(), mass[o].copy(), np.full(n, h)
 
 
+def signal_speed_reference(pos, vel, h, c, radius, av, alpha, beta, xi):
+    """Signal speeds from the pair formula, all pairs at once in numpy (no cell lists):
+    mu_ij = h_i v_ij.x_ij / (r_ij^2 + xi^2 h_i^2) over approaching pairs j != i with
+    r_ij < radius (h constant here)."""
+    dx = pos[:, None, :] - pos[None, :, :]
+    dv = vel[:, None, :] - vel[None, :, :]
+    r2 = dx[..., 0] * dx[..., 0] + dx[..., 1] * dx[..., 1] + dx[..., 2] * dx[..., 2]
+    vdotx = np.sum(dv * dx, axis=2)
+    hi = h[:, None]
+    pair = (r2 < radius * radius) & (r2 > 0.0) & (vdotx < 0.0)
+    mu = np.where(pair, hi * np.abs(vdotx) / (r2 + (xi * hi) ** 2), 0.0)
+    mumax = mu.max(axis=1)
+    if av == AV_FORMS["none"]:
+        return c + mumax
+    return c + 1.2 * (alpha * c + beta * mumax)
+
+
 CASES = [(name, dim, k) for name in sorted(KERNELS) for dim in (1, 2, 3) for k in (1, 2)]
 N_H = {1: (300, 0.01), 2: (600, 0.03), 3: (800, 0.06)}
 
@@ -69,7 +86,13 @@ def test_cell_forces_equal_brute_force(name, dim, k, av):
     scale_u = np.abs(du_b).max()
     assert np.max(np.abs(acc - acc_b)) / scale_a < 1e-13
     assert np.max(np.abs(du - du_b)) / scale_u < 1e-13
-    assert np.all(vsig >= c)
+    # and the signal speeds are Monaghan's (1992) c_i + 1.2 (alpha c_i + beta max_j |mu_ij|)
+    # (c_i + max_j |mu_ij| without viscosity), mu_ij from its formula in numpy here
+    ref = signal_speed_reference(pos, vel, hh, c, kern.radius(h), AV_FORMS[av], 1.0, 2.0, 0.1)
+    np.testing.assert_allclose(vsig, ref, rtol=1e-12, atol=0.0)
+    # (most particles have an approaching neighbour, so the max_j term is tested)
+    base = c if av == "none" else c * (1.0 + 1.2 * 1.0)
+    assert np.mean(ref > base) > 0.5
 
 
 def test_pairwise_forces_conserve_momentum_to_round_off():
