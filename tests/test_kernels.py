@@ -162,3 +162,59 @@ def test_gasper_is_finite_everywhere_but_zero(dim):
     k = get_kernel("gasper", dim)
     r = np.array([1e-8, 1e-4, 1.0, 3.99])
     assert np.all(np.isfinite(k.w(r, 1.0))) and np.all(np.isfinite(k.dwdr(r, 1.0)))
+
+
+def reference_w(name, dim, r, h):
+    """W(r, h) written from the published formulas, in numpy, independently of
+    psph.kernels (whose loops and O(N^2) test twins share kernel_w/kernel_f).
+    ``r`` may be complex (complex-step derivative); branches go by its real part."""
+    q = r / h
+    qr = q.real
+    pos = lambda x: np.where(x.real > 0.0, x, 0.0)
+    if name == "cubic":  # Monaghan & Lattanzio (1985) M4, support 2h
+        sigma = {1: 2.0 / 3.0, 2: 10.0 / (7.0 * math.pi), 3: 1.0 / math.pi}[dim]
+        shape = np.where(qr < 1.0, 1.0 - 1.5 * q**2 + 0.75 * q**3, 0.25 * pos(2.0 - q) ** 3)
+        return sigma / h**dim * np.where(qr < 2.0, shape, 0.0)
+    if name == "quintic":  # Schoenberg M6 as in Price (2012), support 3h
+        sigma = {1: 1.0 / 120.0, 2: 7.0 / (478.0 * math.pi), 3: 1.0 / (120.0 * math.pi)}[dim]
+        shape = pos(3.0 - q) ** 5 - 6.0 * pos(2.0 - q) ** 5 + 15.0 * pos(1.0 - q) ** 5
+        return sigma / h**dim * np.where(qr < 3.0, shape, 0.0)
+    if name.startswith("wendland"):  # Dehnen & Aly (2012) Table 1, H = 2h
+        big_h = 2.0 * h
+        s = r / big_h
+        t = pos(1.0 - s)
+        if name == "wendland_c2":
+            c = {1: 5.0 / 4.0, 2: 7.0 / math.pi, 3: 21.0 / (2.0 * math.pi)}[dim]
+            psi = t**3 * (1 + 3 * s) if dim == 1 else t**4 * (1 + 4 * s)
+        else:
+            c = {1: 3.0 / 2.0, 2: 9.0 / math.pi, 3: 495.0 / (32.0 * math.pi)}[dim]
+            psi = t**5 * (1 + 5 * s + 8 * s**2) if dim == 1 else t**6 * (1 + 6 * s + 35.0 / 3.0 * s**2)
+        return c / big_h**dim * np.where(s.real < 1.0, psi, 0.0)
+    if name == "gaussian":  # eq. 6, truncated at l h (l = 4, the default)
+        return np.where(qr < 4.0, np.exp(-q**2) / (math.pi ** (dim / 2) * h**dim), 0.0)
+    if name == "gasper":  # eq. 8, unit-normalised in 1D, truncated at 4 h
+        c = {1: 1.0 / (math.sqrt(math.pi) * h), 2: 1.0 / (math.pi**1.5 * h),
+             3: 1.0 / (2.0 * math.pi**1.5 * h)}[dim]
+        return np.where(qr < 4.0, c * np.exp(-q**2) / r ** (dim - 1), 0.0)
+    raise KeyError(name)
+
+
+@pytest.mark.parametrize("name", sorted(KERNELS))
+@pytest.mark.parametrize("dim", DIMS)
+def test_kernel_values_and_slopes_match_the_published_formulas(name, dim):
+    # given r from near 0 to past the support, and a knot of each spline
+    k = get_kernel(name, dim)
+    h = 0.6
+    r = np.concatenate([np.linspace(0.01 * h, 1.05 * k.radius(h), 397), [h, 2 * h]])
+    # when W and dW/dr are evaluated by psph and by the formulas (dW/dr by a
+    # complex step of size 1e-30 h, exact to round-off for these analytic pieces)
+    ref_w = reference_w(name, dim, r, h)
+    ref_dw = reference_w(name, dim, r + 1e-30j * h, h).imag / (1e-30 * h)
+    # then they agree to 1e-12 relative to the local value (measured: at most
+    # 5.5e-14, the quintic's expanded inner piece); where the value is below
+    # 1e-6 of the peak (near the support's edge, where relative round-off grows),
+    # to 1e-18 of the peak absolute (measured: at most 3.2e-20)
+    for got, ref in ((k.w(r, h), ref_w.real), (k.dwdr(r, h), ref_dw)):
+        peak = np.abs(ref).max()
+        assert np.all(np.abs(got - ref) <= np.maximum(1e-12 * np.abs(ref), 1e-18 * peak))
+    assert np.all(k.w(r[r >= k.radius(h)], h) == 0.0)
