@@ -1,8 +1,13 @@
 """`psph run` under `mpirun -n 3` and `mpirun -n 4 --oversubscribe`: bitwise equal to 1 rank.
 
-Launches subprocesses with a timeout (skipped where there is no mpirun): the
-issue-3 acceptance run itself (jobs/sod_3d.toml, 21 000 particles, 50 steps,
-GASPHER and cubic spline, 1/2/3/4 ranks), about 90 s on an idle 2-core machine.
+Launches subprocesses with a timeout (skipped where there is no mpirun):
+jobs/sod_3d.toml, 50 steps, GASPHER and cubic spline, 1/2/3/4 ranks.  The
+default suite runs the tube's ``quick`` preset (4 200 particles, the same
+layout, walls and decomposition over 1-4 ranks, about a fifth of the time); the
+issue-3 acceptance run itself (21 000 particles, about 90 s on an idle 2-core
+machine) runs with PSPH_ACCEPTANCE=1:
+
+    PSPH_ACCEPTANCE=1 python -m pytest tests/test_parallel_ranks.py
 """
 import os
 import shutil
@@ -42,13 +47,23 @@ def assert_bitwise_equal(ref, other):
         assert np.array_equal(ref[name], other[name]), name
 
 
+#: (preset, particles): the quick tube in every run of the suite, the acceptance size on demand
+SIZES = [("quick", 4_200),
+         pytest.param("full", 21_000, marks=pytest.mark.skipif(
+             os.environ.get("PSPH_ACCEPTANCE") != "1",
+             reason="the 21 000-particle acceptance run: set PSPH_ACCEPTANCE=1 (about 90 s)"))]
+
+
 @pytest.mark.slow
+@pytest.mark.parametrize("preset, particles", SIZES)
 @pytest.mark.parametrize("kernel", ["gasper", "cubic"])
-def test_acceptance_sod_3d_50_steps_on_1_2_3_4_ranks(tmp_path, kernel):
-    # given jobs/sod_3d.toml (21 000 particles), 50 steps
+def test_acceptance_sod_3d_50_steps_on_1_2_3_4_ranks(tmp_path, kernel, preset, particles):
+    # given jobs/sod_3d.toml (its quick preset or the full 21 000 particles), 50 steps
     args = ["--steps", "50", "--set", f"kernel.type={kernel}"]
+    if preset != "full":
+        args += ["--preset", preset]
     ref = psph_run(1, tmp_path / "p1", args, 600)
-    assert ref.n_particles >= 20_000 and ref.step == 50
+    assert ref.n_particles == particles and ref.step == 50
     # when run on 2, 3 and 4 (oversubscribed) ranks
     for p in (2, 3, 4):
         # then every particle's state, matched by id, is bitwise the same
