@@ -105,13 +105,42 @@ def l1_density(tmp_path_factory, scene, kernel, preset):
 # <= 2.5e-3 at 4x the particles (h scaled with the spacing).  They hold at
 # h = 2 dx (preset "resolved"); at the paper's h = dx no kernel meets them
 # (docs/accuracy.md has the full table, benchmarks/accuracy_sod.py makes it).
+@pytest.fixture(scope="module")
+def gaussian_resolved_l1(tmp_path_factory):
+    """scene -> L1 density error of the Gaussian at 2001 particles, h = 2 dx, run once."""
+    errors = {}
+
+    def l1(scene):
+        if scene not in errors:
+            errors[scene] = l1_density(tmp_path_factory, scene, "gaussian", "resolved")[0]
+        return errors[scene]
+    return l1
+
+
 @pytest.mark.parametrize("scene", ["sod_a", "sod_b"])
-def test_gaussian_sod_l1_at_2001_particles(tmp_path_factory, scene):
-    err, _ = l1_density(tmp_path_factory, scene, "gaussian", "resolved")
+def test_gaussian_sod_l1_at_2001_particles(gaussian_resolved_l1, scene):
+    err = gaussian_resolved_l1(scene)
     assert err <= 5e-3, err
 
 
+@pytest.mark.parametrize("scene", ["sod_a", "sod_b"])
+def test_gaussian_sod_l1_at_least_halves_with_four_times_the_particles(
+        tmp_path_factory, gaussian_resolved_l1, scene):
+    # the headline of the 4x bound below (5e-3 at 2001 particles, 2.5e-3 at 8001: four
+    # times the particles at h = 2 dx halve the error) one size down, 501 -> 2001
+    # particles, in a second instead of a minute per scene.  Measured: L1 0.00761 ->
+    # 0.00196 (sod_a) and 0.00851 -> 0.00217 (sod_b), factors 3.9; at 8001 particles
+    # 4.87e-4 and 5.43e-4 (factors 4.0).  The bound is the acceptance's factor, 2.
+    _, _, last, _ = run(tmp_path_factory, scene, "kernel.type=gaussian",
+                        "setup.n_particles=501", "kernel.h=0.4")
+    coarse = l1_errors(last)["density"]
+    assert gaussian_resolved_l1(scene) <= coarse / 2.0, (coarse, gaussian_resolved_l1(scene))
+
+
 @pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("PSPH_ACCEPTANCE") != "1",
+                    reason="8001 particles, about a minute of CPU per scene: set "
+                           "PSPH_ACCEPTANCE=1 (the quick test above checks the factor)")
 @pytest.mark.parametrize("scene", ["sod_a", "sod_b"])
 def test_gaussian_sod_l1_at_four_times_the_particles(tmp_path_factory, scene):
     err, _ = l1_density(tmp_path_factory, scene, "gaussian", "resolved_fine")
