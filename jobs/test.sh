@@ -28,7 +28,7 @@ if [ "$workers" != 0 ]; then
   warm_density=$!
   "${pytest[@]}" "tests/test_neighbours.py::test_cell_forces_equal_brute_force[none-cubic-3-1]"
   wait "$warm_density"
-  xdist=(-n "$workers" --dist worksteal)
+  xdist=(-n "$workers" --dist load --maxschedchunk 1)
 else
   xdist=()
 fi
