@@ -58,7 +58,7 @@ import numpy as np
 from numba import njit
 
 from psph.kernels import kernel_f, kernel_w
-from psph.neighbours import cell_candidates, offset_runs, select_within
+from psph.neighbours import neighbours_within, walk_buffers
 from psph.physics.hydro import MONAGHAN, NO_VISCOSITY, PRESSURE_MULTIPLIED
 
 #: status of one particle's solve
@@ -152,26 +152,13 @@ def solve_smoothing_lengths(targets, pos, mass, h, cell_coord, cell_start, dims,
     nngb = np.zeros(n, dtype=np.int64)
     status = np.zeros(n, dtype=np.int64)
     iters = np.zeros(n, dtype=np.int64)
-    runs = offset_runs(offsets)
-    npart = pos.shape[0]
-    cand_row = np.empty(npart, dtype=np.int64)
-    cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
-    dist2 = np.empty(npart)
+    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
     eta_d = eta ** dim
     hcap = cutoff / support
-    cut2 = cutoff * cutoff
-    nc = 0
-    last = (-1, -1, -1)
     for t in range(n):
         i = targets[t]
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            last = cell
-        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
-                          rows, dist2)
+        m = neighbours_within(i, cutoff, pos, cell_coord, cell_start, dims, runs, cand_row,
+                              cand_pos, rows, dist2, state)
         h_out[t], rho[t], drho[t], nngb[t], status[t], iters[t] = _solve_one(
             code, dim, i, h[i], hcap, mass[i], eta_d, norm, support, tol, maxiter, m, rows,
             dist2, mass)
@@ -229,24 +216,11 @@ def density_symmetrised(targets, pos, mass, h, cell_coord, cell_start, dims, off
     """
     n = targets.size
     rho = np.empty(n)
-    runs = offset_runs(offsets)
-    npart = pos.shape[0]
-    cand_row = np.empty(npart, dtype=np.int64)
-    cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
-    dist2 = np.empty(npart)
-    cut2 = cutoff * cutoff
-    nc = 0
-    last = (-1, -1, -1)
+    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
     for t in range(n):
         i = targets[t]
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            last = cell
-        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
-                          rows, dist2)
+        m = neighbours_within(i, cutoff, pos, cell_coord, cell_start, dims, runs, cand_row,
+                              cand_pos, rows, dist2, state)
         rho[t] = _sym_density_row(code, dim, i, h[i], h, norm, support, m, rows, dist2, mass)
     return rho
 
@@ -394,25 +368,12 @@ def _hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, c
     vsig = np.zeros(n)
     divv = np.zeros(n)
     p_r = _p_over_rho2(pres, rho, omega, form)
-    runs = offset_runs(offsets)
-    npart = pos.shape[0]
-    cand_row = np.empty(npart, dtype=np.int64)
-    cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
-    dist2 = np.empty(npart)
+    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
     out = np.empty(6)
-    cut2 = cutoff * cutoff
-    nc = 0
-    last = (-1, -1, -1)
     for t in range(n):
         i = targets[t]
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            last = cell
-        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
-                          rows, dist2)
+        m = neighbours_within(i, cutoff, pos, cell_coord, cell_start, dims, runs, cand_row,
+                              cand_pos, rows, dist2, state)
         _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, support, av,
                    alpha, beta, xi, m, rows, dist2, out, switch, alpha_p, alpha_u, u, pres)
         acc[t, 0] = out[0]
@@ -487,24 +448,11 @@ def cullen_dehnen_sums(targets, pos, vel, mass, h, rho, cs, div_prev, cell_coord
     grad = np.zeros((n, 9))
     r_out = np.zeros(n)
     vs_out = np.zeros(n)
-    runs = offset_runs(offsets)
-    npart = pos.shape[0]
-    cand_row = np.empty(npart, dtype=np.int64)
-    cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
-    dist2 = np.empty(npart)
-    cut2 = cutoff * cutoff
-    nc = 0
-    last = (-1, -1, -1)
+    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
     for t in range(n):
         i = targets[t]
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            last = cell
-        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
-                          rows, dist2)
+        m = neighbours_within(i, cutoff, pos, cell_coord, cell_start, dims, runs, cand_row,
+                              cand_pos, rows, dist2, state)
         hi = h[i]
         g = np.zeros(9)
         rr = 0.0
