@@ -8,30 +8,15 @@ steps (h included) is the same to the last bit on any rank count.  A run
 stopped half way on 3 ranks and resumed on 2 continues bit for bit (asph).
 """
 import os
-import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from mpirun_cli import MPIRUN, psph
 from psph.io.snapshot import read_snapshot
 
-MPIRUN = shutil.which("mpirun")
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STATE = ("position", "velocity", "density", "internal_energy", "smoothing_length")
 pytestmark = pytest.mark.skipif(MPIRUN is None, reason="no mpirun")
-
-
-def psph(nranks, args, timeout=600):
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    cmd = [sys.executable, "-m", "psph.cli", *args, "--quiet"]
-    if nranks > 1:
-        cmd = [MPIRUN, "-n", str(nranks), "--oversubscribe"] + cmd
-    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
-                          timeout=timeout)
-    assert done.returncode == 0, done.stderr[-3000:]
 
 
 def last_state(out):

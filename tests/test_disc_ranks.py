@@ -9,31 +9,16 @@ pairs.  A run stopped half way and resumed on another rank count continues
 bit for bit.
 """
 import os
-import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from mpirun_cli import MPIRUN, psph
 from psph.io.snapshot import read_snapshot
 from psph.io.statistics import read_statistics
 
-MPIRUN = shutil.which("mpirun")
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STATE = ("position", "velocity", "density", "internal_energy", "mass")
 pytestmark = pytest.mark.skipif(MPIRUN is None, reason="no mpirun")
-
-
-def psph(nranks, args, timeout=600):
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    cmd = [sys.executable, "-m", "psph.cli", *args, "--quiet"]
-    if nranks > 1:
-        cmd = [MPIRUN, "-n", str(nranks), "--oversubscribe"] + cmd
-    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
-                          timeout=timeout)
-    assert done.returncode == 0, done.stderr[-3000:]
 
 
 def last_snapshot(out):
