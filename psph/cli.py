@@ -1,4 +1,4 @@
-"""Command line: ``psph run | resume | compare | info | plot | report | bench [step | tradeoff]``.
+"""Command line: ``psph run | resume | compare | info | plot | report | bench [step | tradeoff | scaling]``.
 
 Errors the user can fix (a bad scene, a missing file, an unwritable output
 directory) print one line, ``psph: error: ...``, and exit with status 2.
@@ -172,6 +172,34 @@ def _parser() -> argparse.ArgumentParser:
                     "benchmarks/results)")
     bt.add_argument("--img", default=None, metavar="DIR",
                     help="directory for the Pareto plots (default: the --out directory)")
+    bc = bsub.add_parser("scaling", help="seconds per step and bytes per particle against N",
+                         description="The psph bench step scene (3D) at each N, every run in a "
+                         "fresh process: median CPU and wall seconds per step, peak memory per "
+                         "particle, the exponent a of t ~ N^a fitted on log-log, where the "
+                         "memory of the largest N goes; step_scaling.csv, a sidecar .txt and "
+                         "a log-log plot into --out (docs/performance.md).")
+    bc.add_argument("--quick", dest="scaling_quick", action="store_true",
+                    help="N up to 1e5, written to step_scaling_quick.*")
+    bc.add_argument("--kernels", nargs="+", metavar="K",
+                    help="registry kernels (default: gasper cubic)")
+    bc.add_argument("--sizes", nargs="+", type=_positive_int, metavar="N",
+                    help="particle numbers, each rounded to the nearest cube (default 10000 "
+                    "30000 100000 300000 1000000; --quick: up to 100000)")
+    bc.add_argument("--steps", type=_positive_int, default=7,
+                    help="steps timed per run after the warm-up step (default 7)")
+    bc.add_argument("--repeats", type=_positive_int, default=1,
+                    help="runs per point, interleaved over N (default 1)")
+    bc.add_argument("--neighbours", type=_time, metavar="NB",
+                    help="mean neighbours inside the support, which sets h (default 100)")
+    bc.add_argument("--cutoff", type=_time, default=3.0, metavar="L",
+                    help="truncation l of the Gaussian and GASPHER kernels in h (default 3)")
+    bc.add_argument("--no-inventory", dest="inventory", action="store_false",
+                    help="skip the memory inventory at the largest N")
+    bc.add_argument("--out", dest="scaling_out", default=None, metavar="DIR",
+                    help="directory for the CSV, .txt and plot (default: bench's --out, "
+                    "benchmarks/results)")
+    bc.add_argument("--img", default=None, metavar="DIR",
+                    help="directory for the plot (default: the --out directory)")
     return p
 
 
@@ -296,6 +324,8 @@ def _dispatch(args) -> int:
         return _bench_step(args)
     if args.command == "bench" and args.bench_command == "tradeoff":
         return _bench_tradeoff(args)
+    if args.command == "bench" and args.bench_command == "scaling":
+        return _bench_scaling(args)
     if args.command == "bench":
         from psph.bench import run_loop_benchmark
         run_loop_benchmark(quick=args.quick, out_dir=args.out)
@@ -327,6 +357,25 @@ def _bench_tradeoff(args) -> int:
         raise SceneError(str(exc)) from None
     run_tradeoff(args.kernels, args.cutoffs, args.h_over_dx, quick=args.quick or args.tradeoff_quick,
                  out_dir=out, img_dir=args.img or out, command=" ".join(["psph"] + args.argv))
+    return 0
+
+
+def _bench_scaling(args) -> int:
+    from psph.bench_scaling import (KERNELS, QUICK_SIZES, SIZES, ScalingError, check_arguments,
+                                    run_scaling)
+    from psph.scene import SceneError
+
+    quick = args.quick or args.scaling_quick
+    kernels = args.kernels or list(KERNELS)
+    sizes = args.sizes or list(QUICK_SIZES if quick else SIZES)
+    out = args.scaling_out or args.out
+    try:
+        check_arguments(kernels, sizes, args.steps, args.repeats, args.neighbours, args.cutoff)
+    except ScalingError as exc:
+        raise SceneError(str(exc)) from None
+    run_scaling(kernels, sizes, args.steps, args.repeats, args.neighbours, args.cutoff,
+                quick=quick, out_dir=out, img_dir=args.img or out, inventory=args.inventory,
+                command=" ".join(["psph"] + args.argv))
     return 0
 
 
