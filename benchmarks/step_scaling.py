@@ -5,6 +5,7 @@
     PYTHONPATH=. python benchmarks/step_scaling.py --repeats 3   # three runs per point
     PYTHONPATH=. python benchmarks/step_scaling.py --plot-only   # redraw from the CSV
     PYTHONPATH=. python benchmarks/step_scaling.py --table       # the CSV as a Markdown table
+    PYTHONPATH=. python benchmarks/step_scaling.py --profile 1000000   # where a step's time goes
 
 The ``psph bench step`` scene (jittered periodic lattice, hydro + Monaghan AV,
 fixed h for about 100 neighbours) at N = 1e4, 3e4, 1e5, 3e5, 1e6 (nearest
@@ -22,8 +23,8 @@ import argparse
 import os
 import sys
 
-from psph.bench_scaling import (KERNELS, REPEATS, STEPS, markdown_table, plot, read_rows,
-                                run_scaling)
+from psph.bench_scaling import (KERNELS, REPEATS, STEPS, markdown_table, plot, profile_step,
+                                read_rows, run_scaling)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "benchmarks", "results")
@@ -41,7 +42,16 @@ def main(argv=None):
     p.add_argument("--no-inventory", dest="inventory", action="store_false")
     p.add_argument("--plot-only", action="store_true", help="redraw the plot from the CSV")
     p.add_argument("--table", action="store_true", help="print the CSV as a Markdown table")
+    p.add_argument("--profile", type=int, metavar="N",
+                   help="cProfile two steps at N particles of the first kernel (printed only)")
     a = p.parse_args(argv)
+    if a.profile:
+        per_step, rows = profile_step(a.kernels[0], a.profile, neighbours=a.neighbours)
+        print(f"{a.kernels[0]}, N = {a.profile} (nearest cube): {per_step:.3f} CPU s per step; "
+              "share of the step's thread CPU time, cumulative and own:")
+        for cum, own, name in rows:
+            print(f"  {100 * cum:5.1f} %  {100 * own:5.1f} %  {name}")
+        return 0
     stem = "step_scaling_quick" if a.quick else "step_scaling"
     img = RESULTS if a.quick else IMG
     if a.table or a.plot_only:

@@ -413,6 +413,35 @@ def format_inventory(inv: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def profile_step(kernel: str, n: int, steps: int = 2, neighbours=None, cutoff: float = CUTOFF,
+                 share: float = 0.01):
+    """Where a step's time goes: cProfile on the thread's CPU clock over ``steps`` steps
+    (after a warm-up step) of the scene at ``lattice_side(n)^3`` particles.
+
+    Returns (CPU seconds per step, [(cumulative share, own share, "file:function")] of the
+    functions above ``share`` of the time, largest first).
+    """
+    import cProfile
+    import pstats
+
+    from psph.bench_step import step_scene
+    from psph.simulation import Simulation
+
+    Simulation(step_scene(3, 7**3, kernel, cutoff, neighbours)).step()    # compile / load
+    sim = Simulation(step_scene(3, lattice_side(n) ** 3, kernel, cutoff, neighbours))
+    sim.step()
+    prof = cProfile.Profile(time.thread_time)
+    t0 = time.thread_time()
+    prof.enable()
+    for _ in range(steps):
+        sim.step()
+    prof.disable()
+    total = time.thread_time() - t0
+    rows = [(ct / total, tt / total, f"{os.path.basename(f)}:{name}")
+            for (f, _, name), (_, _, tt, ct, _) in pstats.Stats(prof).stats.items()]
+    return total / steps, sorted((r for r in rows if r[0] >= share), reverse=True)
+
+
 # -- the whole benchmark --------------------------------------------------------
 
 def run_scaling(kernels=None, sizes=None, steps=STEPS, repeats=REPEATS, neighbours=None,
