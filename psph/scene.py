@@ -119,9 +119,11 @@ SCHEMA = {
                            doc="adaptive h: the Newton solve stops when |dh| <= h_tolerance h"),
         "h_iterations": Key(int, 100, in_range(1, 10_000),
                             doc="adaptive h: iterations of the solve before the run stops"),
-        "adaptive_form": Key(str, "symmetrised", choices=("symmetrised", "grad_h"),
-                             doc="adaptive h: symmetrised kernel (eq. A19) or the grad-h "
-                                 "force (eq. A22)"),
+        "adaptive_form": Key(str, "symmetrised",
+                             choices=("symmetrised", "grad_h", "symmetrised_omega"),
+                             doc="adaptive h: symmetrised kernel (eq. A19), the grad-h "
+                                 "force (eq. A22), or A19 with p_i / (Omega_i rho_i^2) "
+                                 "(docs/method.md)"),
         "cutoff": Key(NUMBER, 4.0, in_range(1.0, 20.0, lo_open=True),
                       doc="truncation radius l in units of h (Gaussian, GASPHER; the compact "
                           "kernels have their own support: cubic, Wendland 2, quintic 3)"),

@@ -27,7 +27,7 @@ from psph.kernels import get_kernel
 from psph.neighbours import GridTooLarge, build_cell_grid
 from psph.particles import ParticleStore
 from psph.physics.asph import FORMS as ADAPTIVE_FORMS, GRAD_H, NOT_CONVERGED, OUTGREW, \
-    SYMMETRISED
+    SYMMETRISED, SYMMETRISED_OMEGA
 from psph.physics.asph import (density_symmetrised, hydro_forces_variable_h, omega_grad_h,
                                solve_smoothing_lengths)
 from psph.physics.capped import cap_radii2, density_capped, hydro_forces_capped
@@ -361,6 +361,9 @@ class Simulation:
             # the gather density of the solve (eq. A10 at h_i), and Omega_i (eq. A22-A23)
             s["omega"][perm] = omega_grad_h(h_new, rho, drho_dh, self.dim)
         else:
+            if ph.adaptive_form == SYMMETRISED_OMEGA:
+                # Omega_i of the solve's gather density, before rho becomes the A19 sum
+                s["omega"][perm] = omega_grad_h(h_new, rho, drho_dh, self.dim)
             rho = density_symmetrised(targets, srt["position"], srt["mass"],
                                       srt["smoothing_length"], grid.cell_coord, grid.cell_start,
                                       grid.dims, grid.offsets, k.code, k.dim, k.norm, k.support,
@@ -379,8 +382,8 @@ class Simulation:
 
         pres = s["pressure"] if ph.pressure else np.zeros(s.n)
         carried = {"density": s["density"], "pressure": pres, "sound_speed": s["sound_speed"]}
-        gradh = ph.adaptive and ph.adaptive_form == GRAD_H
-        if gradh:
+        with_omega = ph.adaptive and ph.adaptive_form in (GRAD_H, SYMMETRISED_OMEGA)
+        if with_omega:
             carried["omega"] = s["omega"]
         if ph.av_switch:
             carried["av_alpha"] = s["av_alpha"]
@@ -399,7 +402,7 @@ class Simulation:
             def sorted_field(name):
                 return np.concatenate((carried[name], second[name]))[grid.order]
 
-            omega_s = sorted_field("omega") if gradh else rho_s
+            omega_s = sorted_field("omega") if with_omega else rho_s
             acc_t, dudt_t, vsig, divv = hydro_forces_variable_h(
                 targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
                 rho_s, p_s, c_s, omega_s, grid.cell_coord, grid.cell_start, grid.dims,

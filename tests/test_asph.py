@@ -12,7 +12,8 @@ import pytest
 
 from psph.kernels import get_kernel
 from psph.neighbours import build_cell_grid
-from psph.physics.asph import (CONVERGED, GRAD_H, OUTGREW, SYMMETRISED, density_symmetrised,
+from psph.physics.asph import (CONVERGED, GRAD_H, OUTGREW, SYMMETRISED, SYMMETRISED_OMEGA,
+                               density_symmetrised,
                                density_symmetrised_brute, hydro_forces_variable_h,
                                hydro_forces_variable_h_brute, omega_grad_h,
                                solve_smoothing_lengths, solve_smoothing_lengths_brute)
@@ -133,7 +134,7 @@ def cell_forces(gas, k, form, av):
     return o, acc, dudt
 
 
-@pytest.mark.parametrize("form", [SYMMETRISED, GRAD_H])
+@pytest.mark.parametrize("form", [SYMMETRISED, GRAD_H, SYMMETRISED_OMEGA])
 @pytest.mark.parametrize("av", [MONAGHAN, PRESSURE_MULTIPLIED])
 def test_random_h_conserves_momentum_and_energy_pair_by_pair(form, av):
     # given a random gas whose h vary by a factor 2 (no two particles alike)
@@ -152,7 +153,7 @@ def test_random_h_conserves_momentum_and_energy_pair_by_pair(form, av):
     assert scale_e > 0 and np.all(scale_p > 0)
 
 
-@pytest.mark.parametrize("form", [SYMMETRISED, GRAD_H])
+@pytest.mark.parametrize("form", [SYMMETRISED, GRAD_H, SYMMETRISED_OMEGA])
 def test_variable_h_forces_and_density_agree_with_their_brute_force_twins(form):
     gas = random_gas(n=200, seed=3)
     pos, vel, h, mass, rho, pres, cs, omega = gas
@@ -242,21 +243,69 @@ def test_a_solve_that_cannot_converge_stops_naming_the_particle():
         Simulation(sc)
 
 
-#: L1(rho) of the quick Sod A (501 particles, dx = 0.2, t = 23), measured 7.80e-3 (asph)
-#: and 6.69e-3 (asph_gradh) with psph compare's norm; the bounds leave 15 %
-QUICK_L1 = {"asph": 9.0e-3, "asph_gradh": 7.7e-3}
+#: L1(rho) of the quick Sod A (501 particles, dx = 0.2, t = 23), measured 7.80e-3 (asph),
+#: 6.69e-3 (asph_gradh) and 5.86e-3 (asph with adaptive_form = symmetrised_omega) with
+#: psph compare's norm; the bounds leave 15 %
+QUICK_L1 = {"asph": 9.0e-3, "asph_gradh": 7.7e-3, "asph_omega": 6.7e-3}
+QUICK_SETS = {"asph": ["kernel.scheme=asph"], "asph_gradh": ["kernel.scheme=asph_gradh"],
+              "asph_omega": ["kernel.scheme=asph", "kernel.adaptive_form=symmetrised_omega"]}
 
 
-@pytest.mark.parametrize("scheme", ["asph", "asph_gradh"])
-def test_quick_sod_a_l1_density(tmp_path, scheme):
-    from psph.analysis.shocktube import l1_errors
+def quick_sod_a(tmp_path, sets):
     from psph.io.snapshot import read_snapshot
     from psph.run import run_scene
 
-    sc = load_scene(SOD, "quick", [f"kernel.scheme={scheme}"])
+    sc = load_scene(SOD, "quick", sets)
     run_scene(sc, str(tmp_path), progress=False)
-    errors = l1_errors(read_snapshot(str(tmp_path / "snapshot_0001.h5")))
-    assert errors["density"] < QUICK_L1[scheme]
+    return sc, read_snapshot(str(tmp_path / "snapshot_0001.h5"))
+
+
+@pytest.mark.parametrize("scheme", ["asph", "asph_gradh", "asph_omega"])
+def test_quick_sod_a_l1_density(tmp_path, scheme):
+    from psph.analysis.shocktube import l1_errors
+
+    _, snap = quick_sod_a(tmp_path, QUICK_SETS[scheme])
+    assert l1_errors(snap)["density"] < QUICK_L1[scheme]
+
+
+def lattice_omega_1d(eta):
+    """Omega = 1 + h / rho drho/dh of the infinite 1D unit lattice, cubic, rho h = eta."""
+    k = get_kernel("cubic", 1)
+    r = np.abs(np.arange(-6.0, 7.0))
+    h = eta
+    for _ in range(100):
+        h = eta / np.sum(k.w(r, h))
+    eps = 1e-6
+    drho = (np.sum(k.w(r, h + eps)) - np.sum(k.w(r, h - eps))) / (2 * eps)
+    return 1.0 + h / np.sum(k.w(r, h)) * drho
+
+
+@pytest.mark.parametrize("eta", [1.2, 1.5])
+def test_symmetrised_form_is_a_gas_of_gamma_eff_and_omega_puts_the_shock_back(tmp_path, eta):
+    # given the quick Sod A with A19 (asph) and with A19 divided by Omega, at one eta
+    from psph.analysis.riemann import RiemannSolution
+    from psph.analysis.shocktube import measured_shock_position
+
+    sc, a19 = quick_sod_a(tmp_path / "a19", ["kernel.scheme=asph", f"kernel.eta={eta}"])
+    _, omega = quick_sod_a(tmp_path / "omega", QUICK_SETS["asph_omega"] + [f"kernel.eta={eta}"])
+    s, g = sc.setup, sc.eos.gamma
+    exact = RiemannSolution(s.rho_left, 0.0, (g - 1) * s.rho_left * s.u_left, s.rho_right, 0.0,
+                            (g - 1) * s.rho_right * s.u_right, g, x0=s.x_interface)
+    # the A19 run is the exact solution of a gas with gamma_eff = 1 + Omega (gamma - 1),
+    # Omega of the 1D lattice at this eta (1.0204 at 1.2: +0.32 ahead; 0.9852 at 1.5: -0.23)
+    ge = 1.0 + lattice_omega_1d(eta) * (g - 1)
+    eff = RiemannSolution(s.rho_left, 0.0, (ge - 1) * s.rho_left * s.u_left, s.rho_right, 0.0,
+                          (ge - 1) * s.rho_right * s.u_right, ge, x0=s.x_interface)
+    t = a19.time
+    x_a19, x_omega = measured_shock_position(a19), measured_shock_position(omega)
+    # then the A19 shock is off by what gamma_eff predicts, measured against the Omega run
+    # (which carries the same smearing: measured 0.289 against 0.321 at eta 1.2, -0.248
+    # against -0.234 at 1.5), and the Omega run's shock is within 0.1 of the exact one
+    # (measured -0.043 and -0.035; A19: +0.246 and -0.283)
+    predicted = eff.shock_position(t) - exact.shock_position(t)
+    assert abs(predicted) > 0.2
+    assert abs((x_a19 - x_omega) - predicted) < 0.05
+    assert abs(x_omega - exact.shock_position(t)) < 0.1
 
 
 def test_adaptive_resume_is_bitwise_identical_to_a_straight_run(tmp_path):

@@ -36,7 +36,17 @@ constant-h runs keep :mod:`psph.physics.density` and :mod:`psph.physics.hydro`):
                             + p_j / (Omega_j rho_j^2) grad W(h_j) + Pi_ij grad Wbar_ij],
       du_i/dt = sum_j m_j [p_i / (Omega_i rho_i^2) grad W(h_i) + Pi_ij / 2 grad Wbar_ij] . v_ij,
 
-  with Wbar_ij the symmetrised kernel of eq. A19 for the viscosity.
+  with Wbar_ij the symmetrised kernel of eq. A19 for the viscosity;
+* symmetrised with Omega (``symmetrised_omega``): eq. A19 everywhere (density,
+  forces, viscosity) with p_i / rho_i^2 replaced by p_i / (Omega_i rho_i^2),
+  Omega_i of the gather density as in the grad-h form.  A19 alone takes its
+  forces and du/dt from grad W at fixed h while the density it reads also
+  follows h: a uniform compression changes rho 1/Omega as much as the fixed-h
+  sums say, so du/dt is Omega times p/rho^2 drho/dt and the scheme is a gas of
+  gamma_eff = 1 + Omega (gamma - 1) (Omega = 1.020 on the 1D cubic lattice at
+  eta = 1.2: Sod A's shock 6 h ahead; docs/method.md).  Dividing by Omega puts
+  the adiabat back; the pair terms stay antisymmetric, so momentum and energy
+  are still conserved pair by pair.
 
 The general force loop also carries what constant-h runs need when the
 scene asks for it (they then run this loop with their one h, the symmetrised
@@ -64,9 +74,9 @@ from psph.physics.hydro import MONAGHAN, NO_VISCOSITY, PRESSURE_MULTIPLIED
 #: status of one particle's solve
 CONVERGED, OUTGREW, NOT_CONVERGED = 0, 1, 2
 
-#: the symmetrised (A19) and grad-h (A22) forms
-SYMMETRISED, GRAD_H = 0, 1
-FORMS = {"symmetrised": SYMMETRISED, "grad_h": GRAD_H}
+#: the symmetrised (A19) and grad-h (A22) forms, and A19 with the grad-h form's Omega
+SYMMETRISED, GRAD_H, SYMMETRISED_OMEGA = 0, 1, 2
+FORMS = {"symmetrised": SYMMETRISED, "grad_h": GRAD_H, "symmetrised_omega": SYMMETRISED_OMEGA}
 
 
 @njit(inline="always", error_model="numpy")
@@ -330,11 +340,11 @@ def _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, suppor
 
 @njit(cache=True, error_model="numpy")
 def _p_over_rho2(pres, rho, omega, form):
-    """p / rho^2, divided by Omega for the grad-h form."""
+    """p / rho^2, divided by Omega for the grad-h form and A19 with Omega."""
     out = np.empty(pres.size)
     for j in range(pres.size):
         out[j] = pres[j] / (rho[j] * rho[j])
-        if form == GRAD_H:
+        if form == GRAD_H or form == SYMMETRISED_OMEGA:
             out[j] = out[j] / omega[j]
     return out
 
@@ -345,7 +355,7 @@ def hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, ce
                             u=None):
     """Accelerations, du/dt, signal speeds and div v with per-particle h (A19 or A22 form).
 
-    ``omega`` is read by the grad-h form only.  The signal speed is
+    ``omega`` is read by the grad-h form and A19 with Omega only.  The signal speed is
     c_i + 1.2 (alpha c_i + beta max_j |mu_ij|), as in :func:`psph.physics.hydro.hydro_forces`
     (with ``switch``, alpha_i and (beta / alpha) alpha_i).  ``alpha_p`` (per-particle
     alpha, with ``switch``) and ``u`` (with ``alpha_u`` > 0) are sorted-row arrays.

@@ -65,10 +65,10 @@ def build_terms(scene) -> list:
     from psph.physics.viscosity import PhysicalViscosity
 
     k = scene.kernel
-    grad_h = k.smoothing == "adaptive" and k.adaptive_form == "grad_h"
+    with_omega = k.smoothing == "adaptive" and k.adaptive_form in ("grad_h", "symmetrised_omega")
     switch = {"none": (), "morris_monaghan": ("av_alpha", "av_alpha_rate"),
               "cullen_dehnen": ("av_alpha", "div_v")}[scene.physics.av_switch]
-    fields = (("omega",) if grad_h else ()) + switch
+    fields = (("omega",) if with_omega else ()) + switch
     terms = [Hydro(fields)]
     ph = scene.physics
     if ph.viscosity == "constant" or (ph.viscosity == "shakura_sunyaev" and ph.alpha_ss > 0):
