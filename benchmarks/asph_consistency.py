@@ -21,6 +21,13 @@
    L1(rho) with the lattice bias of step 1 divided out.
 
 Writes benchmarks/results/asph_consistency.txt and .json.
+
+    python benchmarks/asph_consistency.py --scaled 1.2 [--forms symmetrised_omega grad_h]
+
+instead runs Sod A with both states' densities (so every mass) divided by the
+1D lattice bias at that eta and compares it with the exact solution of the
+unscaled states (benchmarks/results/asph_consistency_scaled.txt): the check
+that dividing rho by the bias is what such a setup gets.
 """
 from __future__ import annotations
 
@@ -129,13 +136,49 @@ def run_one(scene_path, form, eta, bias, omega):
             "steps": s.steps, "cpu_s": cpu}
 
 
+def scaled_run(scene_path, form, eta, bias):
+    """L1 errors of Sod A with rho_left and rho_right divided by ``bias``, against the exact
+    solution of the unscaled states."""
+    plain = load_scene(scene_path)
+    s, g = plain.setup, plain.eos.gamma
+    sets = ["kernel.scheme=asph", f"kernel.adaptive_form={form}", f"kernel.eta={eta!r}",
+            f"setup.rho_left={s.rho_left / bias!r}", f"setup.rho_right={s.rho_right / bias!r}"]
+    with tempfile.TemporaryDirectory() as tmp:
+        run = run_scene(load_scene(scene_path, overrides=sets), tmp, progress=False)
+        snap = read_snapshot(run.snapshots[-1])
+    sol = RiemannSolution(s.rho_left, 0.0, (g - 1.0) * s.rho_left * s.u_left, s.rho_right,
+                          0.0, (g - 1.0) * s.rho_right * s.u_right, g, x0=s.x_interface)
+    return l1_errors(snap, sol=sol), shock_summary(snap, sol)
+
+
+def main_scaled(args):
+    _, bias, _ = lattice_omega(args.scaled, 1)
+    lines = [f"python benchmarks/asph_consistency.py --scene {args.scene} --scaled "
+             f"{args.scaled} --forms " + " ".join(args.forms),
+             f"densities / {bias:.6f} (the 1D lattice bias at eta {args.scaled}), against the "
+             "exact solution of the unscaled states"]
+    for form in args.forms:
+        err, shock = scaled_run(args.scene, form, args.scaled, bias)
+        lines.append(f"{form:17s} eta {args.scaled:.2f}  L1 rho {err['density']:.3e} "
+                     f"u {err['internal_energy']:.3e} p {err['pressure']:.3e} "
+                     f"v {err['velocity']:.3e}  shock {shock['offset_h']:+.2f} h")
+        print(lines[-1], flush=True)
+    os.makedirs(RESULTS, exist_ok=True)
+    with open(os.path.join(RESULTS, "asph_consistency_scaled.txt"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="jobs/sod_a.toml")
     ap.add_argument("--etas", type=float, nargs="+", default=[1.0, 1.1, 1.2, 1.5])
     ap.add_argument("--forms", nargs="+",
                     default=["symmetrised", "symmetrised_omega", "grad_h"])
+    ap.add_argument("--scaled", type=float, default=None, metavar="ETA",
+                    help="only the run with the densities divided by the lattice bias")
     args = ap.parse_args(argv)
+    if args.scaled is not None:
+        return main_scaled(args)
     lines = ["lattice (cubic spline, h from rho h^d = m eta^d): h/dx, rho/rho_true, Omega"]
     lattice = {}
     for eta in sorted(set(args.etas) | {1.0, 1.1, 1.2, 1.3, 1.5, 2.0}):
