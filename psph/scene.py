@@ -69,13 +69,16 @@ NUMBER = (int, float)
 #:   i != j) and eq. 8's 1D factor 2/(sqrt(pi) h) (densities twice the physical
 #:   ones in 1D, same dynamics as "unit").
 #: asph: adaptive SPH, the cubic spline with h_i from rho_i h_i^d = m_i eta^d (eq. A14/A17)
-#:   and the symmetrised kernel W_ij = (W(h_i) + W(h_j)) / 2 (eq. A19);
+#:   and the symmetrised kernel W_ij = (W(h_i) + W(h_j)) / 2 (eq. A19), with p_i / rho_i^2
+#:   divided by Omega_i (adaptive_form "symmetrised_omega"): A19 alone neglects the h
+#:   terms and runs a gas of gamma_eff = 1 + Omega (gamma - 1) (docs/method.md);
+#:   adaptive_form = "symmetrised" is the paper's A19 as printed;
 #: asph_gradh: the same h, with the conservative grad-h force (eq. A22).
 SCHEMES = {
     "sph": {"type": "cubic", "self_term": "include", "normalisation": "unit",
             "smoothing": "constant"},
     "asph": {"type": "cubic", "self_term": "include", "normalisation": "unit",
-             "smoothing": "adaptive", "adaptive_form": "symmetrised"},
+             "smoothing": "adaptive", "adaptive_form": "symmetrised_omega"},
     "asph_gradh": {"type": "cubic", "self_term": "include", "normalisation": "unit",
                    "smoothing": "adaptive", "adaptive_form": "grad_h"},
     "gasper": {"type": "gasper", "self_term": "volume", "normalisation": "unit",

@@ -207,7 +207,7 @@ def test_schemes_asph_and_asph_gradh_set_the_adaptive_keys_and_keys_override():
     sc = load_scene(SOD, "quick", ["kernel.scheme=asph"])
     k = sc.kernel
     assert (k.type, k.smoothing, k.adaptive_form, k.self_term) == \
-        ("cubic", "adaptive", "symmetrised", "include")
+        ("cubic", "adaptive", "symmetrised_omega", "include")
     assert k.eta == 1.2 and k.h_tolerance == 1e-8
     k = load_scene(SOD, "quick", ["kernel.scheme=asph_gradh", "kernel.type=quintic",
                                   "kernel.eta=1.1"]).kernel
@@ -243,12 +243,12 @@ def test_a_solve_that_cannot_converge_stops_naming_the_particle():
         Simulation(sc)
 
 
-#: L1(rho) of the quick Sod A (501 particles, dx = 0.2, t = 23), measured 7.80e-3 (asph),
-#: 6.69e-3 (asph_gradh) and 5.86e-3 (asph with adaptive_form = symmetrised_omega) with
-#: psph compare's norm; the bounds leave 15 %
-QUICK_L1 = {"asph": 9.0e-3, "asph_gradh": 7.7e-3, "asph_omega": 6.7e-3}
+#: L1(rho) of the quick Sod A (501 particles, dx = 0.2, t = 23), measured 5.86e-3 (asph:
+#: A19 with p / (Omega rho^2)), 6.69e-3 (asph_gradh) and 7.80e-3 (the paper's A19 alone,
+#: adaptive_form = symmetrised) with psph compare's norm; the bounds leave 15 %
+QUICK_L1 = {"asph": 6.7e-3, "asph_gradh": 7.7e-3, "asph_a19": 9.0e-3}
 QUICK_SETS = {"asph": ["kernel.scheme=asph"], "asph_gradh": ["kernel.scheme=asph_gradh"],
-              "asph_omega": ["kernel.scheme=asph", "kernel.adaptive_form=symmetrised_omega"]}
+              "asph_a19": ["kernel.scheme=asph", "kernel.adaptive_form=symmetrised"]}
 
 
 def quick_sod_a(tmp_path, sets):
@@ -260,7 +260,7 @@ def quick_sod_a(tmp_path, sets):
     return sc, read_snapshot(str(tmp_path / "snapshot_0001.h5"))
 
 
-@pytest.mark.parametrize("scheme", ["asph", "asph_gradh", "asph_omega"])
+@pytest.mark.parametrize("scheme", ["asph", "asph_gradh", "asph_a19"])
 def test_quick_sod_a_l1_density(tmp_path, scheme):
     from psph.analysis.shocktube import l1_errors
 
@@ -282,12 +282,12 @@ def lattice_omega_1d(eta):
 
 @pytest.mark.parametrize("eta", [1.2, 1.5])
 def test_symmetrised_form_is_a_gas_of_gamma_eff_and_omega_puts_the_shock_back(tmp_path, eta):
-    # given the quick Sod A with A19 (asph) and with A19 divided by Omega, at one eta
+    # given the quick Sod A with the paper's A19 and with A19 divided by Omega (asph)
     from psph.analysis.riemann import RiemannSolution
     from psph.analysis.shocktube import measured_shock_position
 
-    sc, a19 = quick_sod_a(tmp_path / "a19", ["kernel.scheme=asph", f"kernel.eta={eta}"])
-    _, omega = quick_sod_a(tmp_path / "omega", QUICK_SETS["asph_omega"] + [f"kernel.eta={eta}"])
+    sc, a19 = quick_sod_a(tmp_path / "a19", QUICK_SETS["asph_a19"] + [f"kernel.eta={eta}"])
+    _, omega = quick_sod_a(tmp_path / "omega", QUICK_SETS["asph"] + [f"kernel.eta={eta}"])
     s, g = sc.setup, sc.eos.gamma
     exact = RiemannSolution(s.rho_left, 0.0, (g - 1) * s.rho_left * s.u_left, s.rho_right, 0.0,
                             (g - 1) * s.rho_right * s.u_right, g, x0=s.x_interface)
