@@ -14,7 +14,7 @@ sphere's volume, 125 of size l h / 2 only 3.7 times after pruning corners).
 """
 from __future__ import annotations
 
-
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,6 +70,13 @@ class CellGrid:
 
 def neighbour_offsets(dim: int, k: int) -> np.ndarray:
     """Cell offsets (dz, dy, dx order) whose nearest points lie within k cells."""
+    # a fresh copy of the cached table: every step builds a grid, and the list
+    # below costs ~0.1 ms in Python (a tenth of a small disc's step)
+    return _offsets_table(int(dim), int(k)).copy()
+
+
+@functools.lru_cache(maxsize=None)
+def _offsets_table(dim: int, k: int) -> np.ndarray:
     rng = range(-k, k + 1)
     out = []
     for oz in (rng if dim >= 3 else [0]):

@@ -23,7 +23,6 @@ newer one is complete, so the newest *valid* one always exists.
 """
 from __future__ import annotations
 
-import copy
 import glob
 import hashlib
 import os
@@ -110,7 +109,9 @@ class StateCopy:
         self.wall_impulse = np.array(sim.wall_impulse, dtype=float)
         self.box_lo = np.array(sim.box_lo, dtype=float)
         self.box_hi = np.array(sim.box_hi, dtype=float)
-        self.counters = copy.deepcopy(getattr(sim, "counters", {}))
+        # counters hold scalars (and at most small arrays): no deepcopy per step
+        self.counters = {k: (v.copy() if isinstance(v, np.ndarray) else v)
+                         for k, v in getattr(sim, "counters", {}).items()}
         self.handlers = {k: _HandlerState({a: np.array(v) if isinstance(v, np.ndarray) else v
                                            for a, v in h.state().items()})
                          for k, h in (handlers or {}).items()}
