@@ -38,7 +38,8 @@ STEPS = 10
 
 
 def step_scene(dim: int, n: int, kernel: str = "gasper", cutoff: float = CUTOFF,
-               neighbours: float | None = None, seed: int = 1):
+               neighbours: float | None = None, seed: int = 1,
+               reproducibility: str = "bitwise"):
     """The scene of ``psph bench step``: a jittered periodic lattice of ``n`` particles.
 
     Unit box and density, u = 1, ideal gas (gamma 5/3), Monaghan AV (the scene
@@ -74,6 +75,7 @@ def step_scene(dim: int, n: int, kernel: str = "gasper", cutoff: float = CUTOFF,
         "physics": {"artificial_viscosity": "monaghan", "alpha": ALPHA, "beta": BETA,
                     "xi": XI},
         "boundaries": {"periodic": ["x", "y", "z"][:dim]},
+        "parallel": {"reproducibility": reproducibility},
         "setup": {"kind": "lattice", "n_per_axis": k, "jitter": JITTER, "seed": seed},
     }, "psph bench step")
 
@@ -144,18 +146,34 @@ class _LoopClock:
             return out
         return timed
 
+    def _force_once(self, fn):
+        """The fast mode's force loop: its pairs are the density pass's (one cutoff), so
+        they are taken from the last density call rather than counted again."""
+        def timed(*args):
+            c0, w0 = time.thread_time(), time.perf_counter()
+            out = fn(*args)
+            c1, w1 = time.thread_time(), time.perf_counter()
+            pairs = next(c[3] for c in reversed(self.calls) if c[0] == "density")
+            self.calls.append(("force", c1 - c0, w1 - w0, pairs, 0))
+            return out
+        return timed
+
     def installed(self):
         import psph.simulation as sim_module
 
         @contextlib.contextmanager
         def swap():
-            dens, force = sim_module.density_sum, sim_module.hydro_forces
-            sim_module.density_sum = self._density(dens)
-            sim_module.hydro_forces = self._force(force)
+            saved = (sim_module.density_sum, sim_module.hydro_forces,
+                     sim_module.density_pairs_once, sim_module.hydro_pairs_once)
+            sim_module.density_sum = self._density(saved[0])
+            sim_module.hydro_forces = self._force(saved[1])
+            sim_module.density_pairs_once = self._density(saved[2])
+            sim_module.hydro_pairs_once = self._force_once(saved[3])
             try:
                 yield self
             finally:
-                sim_module.density_sum, sim_module.hydro_forces = dens, force
+                (sim_module.density_sum, sim_module.hydro_forces,
+                 sim_module.density_pairs_once, sim_module.hydro_pairs_once) = saved
         return swap()
 
     def take(self):
@@ -243,6 +261,7 @@ def measure_step(scene, steps: int = STEPS):
         "cells_per_cutoff": scene.kernel.cells_per_cutoff,
         "artificial_viscosity": scene.physics.artificial_viscosity,
         "alpha": scene.physics.alpha, "beta": scene.physics.beta,
+        "reproducibility": scene.parallel.reproducibility,
         "steps": steps, "setup_s": setup_s, "per_step": per_step,
         "median_step_cpu_s": med["cpu_s"], "median_step_wall_s": med["wall_s"],
         "particle_updates_per_s": n / med["cpu_s"],
@@ -269,7 +288,8 @@ def format_step(record: dict, machine: dict) -> str:
         f"psph bench step: {r['dim']}D {r['kernel']} (support {r['support']:g} h{trunc}), "
         f"{r['n_particles']} particles ({r['n_per_axis']}^{r['dim']} periodic lattice, "
         f"jitter {r['jitter']:g} dx), h = {r['h_over_dx']:.3f} dx, "
-        f"{r['mean_neighbours']:.1f} neighbours, Monaghan AV",
+        f"{r['mean_neighbours']:.1f} neighbours, Monaghan AV, "
+        f"{r.get('reproducibility', 'bitwise')} mode",
         f"  {r['steps']} steps after a warm-up step; medians over the steps of the thread's "
         "CPU time (wall clock in brackets)",
         f"  particle updates per second   {r['particle_updates_per_s']:.3g}"
@@ -289,7 +309,8 @@ def format_step(record: dict, machine: dict) -> str:
 
 def run_step_benchmark(dim: int, n: int, kernel: str = "gasper", cutoff: float = CUTOFF,
                        steps: int = STEPS, neighbours: float | None = None,
-                       out_dir: str = "benchmarks/results") -> dict:
+                       out_dir: str = "benchmarks/results",
+                       reproducibility: str = "bitwise") -> dict:
     """``psph bench step``: measure, print and write ``step_{dim}d_{kernel}_n{n}.json``.
 
     Returns
@@ -299,19 +320,21 @@ def run_step_benchmark(dim: int, n: int, kernel: str = "gasper", cutoff: float =
     """
     import sys
 
-    scene = step_scene(dim, n, kernel, cutoff, neighbours)
+    scene = step_scene(dim, n, kernel, cutoff, neighbours, reproducibility=reproducibility)
     machine = machine_info()
     record, _ = measure_step(scene, steps)
     settings = {
         "command": " ".join(["psph"] + sys.argv[1:]) if sys.argv and sys.argv[0]
         else "run_step_benchmark",
         "dim": dim, "n": n, "kernel": kernel, "cutoff": cutoff, "steps": steps,
+        "reproducibility": reproducibility,
         "neighbours": record["neighbours_target"],
         "load_average_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
     }
     doc = {"machine": machine, "settings": settings, "result": record}
     os.makedirs(out_dir, exist_ok=True)
-    path = os.path.join(out_dir, f"step_{dim}d_{kernel}_n{n}.json")
+    fast = "_fast" if reproducibility == "fast" else ""
+    path = os.path.join(out_dir, f"step_{dim}d_{kernel}_n{n}{fast}.json")
     with open(path, "w") as f:
         json.dump(doc, f, indent=1)
     print(format_step(record, machine), end="")

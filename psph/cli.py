@@ -150,6 +150,9 @@ def _parser() -> argparse.ArgumentParser:
     bs.add_argument("--neighbours", type=_time, metavar="NB",
                     help="mean neighbours inside the support, which sets h "
                     "(default 10 / 40 / 100 in 1D / 2D / 3D)")
+    bs.add_argument("--fast", action="store_true",
+                    help="the fast reproducibility mode (each pair once, fastmath; "
+                    "[parallel] reproducibility = 'fast')")
     bs.add_argument("--out", dest="step_out", default=None, metavar="DIR",
                     help="directory for the JSON (default: bench's --out, benchmarks/results)")
     bt = bsub.add_parser("tradeoff", help="error figures against cost per kernel, l and h/dx",
@@ -312,7 +315,7 @@ def _bench_step(args) -> int:
         raise SceneError(f"--kernel {args.kernel!r}: accepted values are "
                          + ", ".join(map(repr, KERNELS)))
     run_step_benchmark(args.dim, args.n, args.kernel, args.cutoff, args.steps, args.neighbours,
-                       args.step_out or args.out)
+                       args.step_out or args.out, "fast" if args.fast else "bitwise")
     return 0
 
 

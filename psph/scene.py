@@ -248,6 +248,9 @@ SCHEMA = {
     },
     "parallel": {
         "rebalance_threshold": Key(NUMBER, 1.1, in_range(1.0, 100.0, lo_open=True)),
+        "reproducibility": Key(str, "bitwise", choices=("bitwise", "fast"),
+                               doc="bitwise: the same bits on any rank count; fast: each "
+                               "pair once with fastmath sums (docs/performance.md)"),
     },
 }
 
@@ -548,11 +551,30 @@ def _cap_checks(d: dict, source: str) -> None:
                              "viscosity and one global time step; drop one of the two")
 
 
+def _fast_checks(d: dict, source: str) -> None:
+    """The fast mode replaces the constant-h density and force loops only."""
+    if d["parallel"]["reproducibility"] != "fast":
+        return
+    ph = d["physics"]
+    clashes = [(d["kernel"]["smoothing"] == "adaptive", "kernel.smoothing = 'adaptive'"),
+               (d["kernel"]["neighbour_cap"] > 0, "kernel.neighbour_cap > 0"),
+               (ph["av_switch"] != "none", f"physics.av_switch = {ph['av_switch']!r}"),
+               (ph["conduction"] > 0, "physics.conduction > 0"),
+               (d["time"]["block_steps"], "time.block_steps = true")]
+    for clash, what in clashes:
+        if clash:
+            raise SceneError(f"{source}: [parallel] reproducibility = 'fast' with {what}: the "
+                             "fast mode runs the constant-h, constant-alpha loops with one "
+                             "global time step; set parallel.reproducibility = 'bitwise' or "
+                             "drop the other setting")
+
+
 def _cross_checks(d: dict, source: str) -> None:
     dim = d["scene"]["dimension"]
     _adaptive_checks(d, source)
     _switch_checks(d, source)
     _cap_checks(d, source)
+    _fast_checks(d, source)
     axes = ("x", "y", "z")[:dim]
     for a in d["boundaries"]["periodic"]:
         if a not in axes:

@@ -34,6 +34,8 @@ from psph.physics.capped import cap_radii2, density_capped, hydro_forces_capped
 from psph.physics.density import density_sum, volume_self_term
 from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
 from psph.physics.hydro import AV_FORMS, hydro_forces
+from psph.physics.pairs_once import (density_pairs_once, half_offsets, hydro_pairs_once,
+                                     target_slots)
 from psph.physics.terms import PASSES, build_terms
 from psph.setups import build_initial_conditions
 
@@ -95,6 +97,9 @@ class Physics:
     conduction: float = 0.0
     #: the paper's neighbour cap (psph.physics.capped): K nearest, symmetrised; 0: off
     neighbour_cap: int = 0
+    #: [parallel] reproducibility = "fast": density and forces each pair once, fastmath
+    #: (psph.physics.pairs_once); results no longer bitwise independent of the rank count
+    fast: bool = False
 
     @property
     def general_loop(self) -> bool:
@@ -136,6 +141,7 @@ class Physics:
             av_decay=scene.physics.av_decay,
             conduction=scene.physics.conduction,
             neighbour_cap=k.neighbour_cap,
+            fast=scene.parallel.reproducibility == "fast",
         )
 
 
@@ -352,6 +358,12 @@ class Simulation:
                                        srt["smoothing_length"], r2cap, grid.cell_coord,
                                        grid.cell_start, grid.dims, grid.offsets, k.code, k.dim,
                                        k.norm, k.support, k.self_term)
+        elif ph.fast:
+            fast = self._fast_pairs(targets, srt, grid)
+            rho, nngb = density_pairs_once(targets, fast[0], srt["position"], srt["mass"],
+                                           srt["smoothing_length"], grid.cell_coord,
+                                           grid.cell_start, grid.dims, fast[1], k.code, k.dim,
+                                           k.norm, k.support, k.self_term)
         elif not ph.adaptive:
             rho, nngb = density_sum(targets, srt["position"], srt["mass"],
                                     srt["smoothing_length"], grid.cell_coord, grid.cell_start,
@@ -417,6 +429,12 @@ class Simulation:
                 targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
                 rho_s, p_s, c_s, r2cap, grid.cell_coord, grid.cell_start, grid.dims,
                 grid.offsets, k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta, ph.xi)
+        elif ph.fast:
+            acc_t, dudt_t, vsig = hydro_pairs_once(
+                targets, fast[0], srt["position"], srt["velocity"], srt["mass"],
+                srt["smoothing_length"], rho_s, p_s, c_s, grid.cell_coord, grid.cell_start,
+                grid.dims, fast[1], k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta,
+                ph.xi)
         else:
             acc_t, dudt_t, vsig = hydro_forces(
                 targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
@@ -489,6 +507,17 @@ class Simulation:
                               ph.kernel.support, ph.neighbour_cap)
         ghosts = self.domain.ghost_update({"cap_radius2": r2})["cap_radius2"]
         return np.ascontiguousarray(np.concatenate((r2, ghosts))[grid.order])
+
+    def _fast_pairs(self, targets, srt, grid):
+        """The fast mode's (slot of each sorted row, half-stencil offsets); its loops take
+        one h for every pair, so a run whose h differ between particles stops here."""
+        h = srt["smoothing_length"]
+        if h.size and not np.all(h == h[0]):
+            raise SimulationError(
+                "[parallel] reproducibility = 'fast' needs one smoothing length for every "
+                f"particle (found {h.min():g} .. {h.max():g}); use reproducibility = "
+                "'bitwise'")
+        return target_slots(targets, h.size), half_offsets(grid.offsets)
 
     def _neighbour_set(self, owned):
         """Ghost exchange 1 and the cell grid at ``self.cutoff``: (ghosts, grid, srt, where,

@@ -90,6 +90,15 @@ def _pad3(a: np.ndarray) -> np.ndarray:
     return out
 
 
+def _reproducibility(scene_text: str) -> str:
+    """The scene's [parallel] reproducibility ("bitwise" when unset)."""
+    try:
+        return str(tomllib.loads(scene_text).get("parallel", {}).get("reproducibility",
+                                                                    "bitwise"))
+    except tomllib.TOMLDecodeError:
+        return "unknown"
+
+
 def write_header(f: h5py.File, *, time, step, dimension, box_size, n_total, scene_text, units=None):
     """Write /Header, /Units, /Parameters and /Code of a snapshot."""
     hdr = f.create_group("Header")
@@ -121,6 +130,8 @@ def write_header(f: h5py.File, *, time, step, dimension, box_size, n_total, scen
     code = f.create_group("Code")
     code.attrs["Code"] = "psph"
     code.attrs["psph_version"] = __version__
+    # bitwise: the same bits on any rank count; fast: each pair once, fastmath
+    code.attrs["reproducibility"] = _reproducibility(scene_text)
 
 
 def create_datasets(f: h5py.File, n_total: int, dtypes: dict) -> dict:

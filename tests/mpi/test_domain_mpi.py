@@ -77,6 +77,27 @@ def test_neighbour_cap_is_bitwise_equal_to_the_serial_run():
 
 
 @pytest.mark.mpi
+@pytest.mark.parametrize("kernel", ["gasper", "cubic"])
+def test_fast_mode_matches_the_serial_run_to_round_off(kernel):
+    # given the 3D tube in the fast mode (each pair once; a pair across a cut is
+    # evaluated on both ranks, each keeping its own particle's half)
+    from psph.decomposition.domain import MPIDomain
+
+    scene = tube(kernel, **{"parallel.reproducibility": "fast"})
+    ref = run(scene, 6)
+    sim = run(scene, 6, MPIDomain.for_scene(scene, world()))
+    # then after 6 steps every particle's state, matched by id, equals the serial run's
+    # to 1e-12 of the field's largest value (not bitwise: the sums run in another order)
+    s, r = sim.store, ref.store
+    rows = np.searchsorted(r["ids"], s["ids"])
+    assert np.array_equal(r["ids"][rows], s["ids"])
+    assert world().allreduce(s.n) == r.n
+    for name in STATE:
+        x, y = s[name], r[name][rows]
+        assert np.max(np.abs(x - y), initial=0.0) <= 1e-12 * np.max(np.abs(r[name])), name
+
+
+@pytest.mark.mpi
 @pytest.mark.parametrize("layout", ["root", "single"])
 def test_all_on_rank0_and_empty_ranks_run(layout):
     # given every particle starting on rank 0 ("root": the first ORB moves them;
