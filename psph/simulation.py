@@ -362,8 +362,8 @@ class Simulation:
             fast = self._fast_pairs(targets, srt, grid)
             rho, nngb = density_pairs_once(targets, fast[0], srt["position"], srt["mass"],
                                            srt["smoothing_length"], grid.cell_coord,
-                                           grid.cell_start, grid.dims, fast[1], k.code, k.dim,
-                                           k.norm, k.support, k.self_term)
+                                           grid.cell_start, grid.dims, *fast[1], k.code,
+                                           k.dim, k.norm, k.support, k.self_term)
         elif not ph.adaptive:
             rho, nngb = density_sum(targets, srt["position"], srt["mass"],
                                     srt["smoothing_length"], grid.cell_coord, grid.cell_start,
@@ -433,8 +433,8 @@ class Simulation:
             acc_t, dudt_t, vsig = hydro_pairs_once(
                 targets, fast[0], srt["position"], srt["velocity"], srt["mass"],
                 srt["smoothing_length"], rho_s, p_s, c_s, grid.cell_coord, grid.cell_start,
-                grid.dims, fast[1], k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta,
-                ph.xi)
+                grid.dims, *fast[1], k.code, k.dim, k.norm, k.support, ph.av, ph.alpha,
+                ph.beta, ph.xi)
         else:
             acc_t, dudt_t, vsig = hydro_forces(
                 targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],

@@ -6,9 +6,12 @@
 within the cutoff once, on the rank's cell grid (owned particles and
 ghosts): the kernel value or gradient and the pair terms are computed once
 and added to both particles, with ``fastmath`` so that the compiler may
-reorder and vectorise the sums.  A pair of two ghosts is skipped; a pair of
-an owned particle and a ghost adds to the owned one only (the ghost's owner
-adds its own half).
+reorder and vectorise the sums.  Only owned particles are walked: a pair of
+two owned particles is met once (the later cells of the grid's linear order,
+and the later rows of the particle's own cell) and adds to both; a pair of an
+owned particle and a ghost is met from the owned side (ghosts of every
+neighbour cell) and adds to the owned one only -- the ghost's owner adds its
+own half.
 
 What it gives up: each particle's sum runs in an order set by where its
 neighbours sit in the rank's grid, and fastmath reassociates it, so results
@@ -31,16 +34,18 @@ from psph.neighbours import cell_candidates, offset_runs, select_within
 from psph.physics.hydro import NO_VISCOSITY, _pair_terms
 
 
-def half_offsets(offsets: np.ndarray) -> np.ndarray:
-    """The neighbour-cell offsets after (0, 0, 0) in the grid's linear order.
+def half_offsets(offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbour-cell offsets split at (0, 0, 0) in the grid's linear order.
 
-    Rows are (ox, oy, oz); linear order compares oz, then oy, then ox.  Each
-    pair of cells then meets once; pairs inside one cell are taken from the
-    later rows of the cell.
+    Rows are (ox, oy, oz); linear order compares oz, then oy, then ox.  Returns
+    (later, rest): the offsets after (0, 0, 0), whose rows are all candidates,
+    and (0, 0, 0) with the offsets before it, whose ghost rows only are
+    candidates; the owned rows of a particle's own cell that come after it
+    are added per particle.  Each pair of owned particles is then met once.
     """
     ox, oy, oz = offsets[:, 0], offsets[:, 1], offsets[:, 2]
     later = (oz > 0) | ((oz == 0) & (oy > 0)) | ((oz == 0) & (oy == 0) & (ox > 0))
-    return np.ascontiguousarray(offsets[later])
+    return np.ascontiguousarray(offsets[later]), np.ascontiguousarray(offsets[~later])
 
 
 def target_slots(targets: np.ndarray, npart: int) -> np.ndarray:
@@ -50,145 +55,164 @@ def target_slots(targets: np.ndarray, npart: int) -> np.ndarray:
     return slot
 
 
+@njit(cache=True, error_model="numpy")
+def _ghost_candidates(cx, cy, cz, pos, cell_start, dims, runs, slot, cand_row, cand_pos, nc):
+    """Append the ghost rows of the cells (cx, cy, cz) + ``runs`` after ``cand_row[:nc]``."""
+    for r in range(runs.shape[0]):
+        y = cy + runs[r, 0]
+        z = cz + runs[r, 1]
+        if y < 0 or z < 0 or y >= dims[1] or z >= dims[2]:
+            continue
+        x0 = max(cx + runs[r, 2], 0)
+        x1 = min(cx + runs[r, 3], dims[0] - 1)
+        if x0 > x1:
+            continue
+        base = (z * dims[1] + y) * dims[0]
+        for j in range(cell_start[base + x0], cell_start[base + x1 + 1]):
+            if slot[j] < 0:
+                cand_row[nc] = j
+                cand_pos[0, nc] = pos[j, 0]
+                cand_pos[1, nc] = pos[j, 1]
+                cand_pos[2, nc] = pos[j, 2]
+                nc += 1
+    return nc
+
+
+@njit(inline="always")
+def _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slot, cand_row,
+                cand_pos, state):
+    """i's candidates: the later cells' rows and the other cells' ghosts (built once per
+    cell, kept in ``state``), then the owned rows of i's cell after i.  Returns their count."""
+    cx = cell_coord[i, 0]
+    cy = cell_coord[i, 1]
+    cz = cell_coord[i, 2]
+    if cx != state[0] or cy != state[1] or cz != state[2]:
+        nc = cell_candidates(cx, cy, cz, pos, cell_start, dims, later_runs, cand_row, cand_pos)
+        state[3] = _ghost_candidates(cx, cy, cz, pos, cell_start, dims, rest_runs, slot,
+                                     cand_row, cand_pos, nc)
+        state[4] = cell_start[(cz * dims[1] + cy) * dims[0] + cx + 1]
+        state[0] = cx
+        state[1] = cy
+        state[2] = cz
+    nc = state[3]
+    for j in range(i + 1, state[4]):
+        if slot[j] >= 0:
+            cand_row[nc] = j
+            cand_pos[0, nc] = pos[j, 0]
+            cand_pos[1, nc] = pos[j, 1]
+            cand_pos[2, nc] = pos[j, 2]
+            nc += 1
+    return nc
+
+
 @njit(cache=True, fastmath=True, error_model="numpy")
-def density_pairs_once(targets, slot, pos, mass, h, cell_coord, cell_start, dims, half,
+def density_pairs_once(targets, slot, pos, mass, h, cell_coord, cell_start, dims, later, rest,
                        code, dim, norm, support, self_term):
     """rho_i = sum_j m_j W_ij for the rows ``targets``, each pair once (see the module)."""
     if code == GASPHER and dim == 3:
         return _density_once(GASPHER, 3, targets, slot, pos, mass, h, cell_coord, cell_start,
-                             dims, half, norm, support, self_term)
+                             dims, later, rest, norm, support, self_term)
     if code == CUBIC and dim == 3:
         return _density_once(CUBIC, 3, targets, slot, pos, mass, h, cell_coord, cell_start,
-                             dims, half, norm, support, self_term)
+                             dims, later, rest, norm, support, self_term)
     return _density_once(code, dim, targets, slot, pos, mass, h, cell_coord, cell_start, dims,
-                         half, norm, support, self_term)
+                         later, rest, norm, support, self_term)
 
 
 @njit(inline="always", fastmath=True, error_model="numpy")
-def _density_once(code, dim, targets, slot, pos, mass, h, cell_coord, cell_start, dims, half,
-                  norm, support, self_term):
+def _density_once(code, dim, targets, slot, pos, mass, h, cell_coord, cell_start, dims, later,
+                  rest, norm, support, self_term):
     n = targets.size
     rho = np.zeros(n)
     nngb = np.zeros(n, dtype=np.int64)
+    if n == 0:
+        return rho, nngb
     singular = code == GASPHER and dim > 1
     npart = pos.shape[0]
-    runs = offset_runs(half)
+    later_runs = offset_runs(later)
+    rest_runs = offset_runs(rest)
     cand_row = np.empty(npart, dtype=np.int64)
     cand_pos = np.empty((3, npart))
     rows = np.empty(npart, dtype=np.int64)
     dist2 = np.empty(npart)
-    if npart == 0:
-        return rho, nngb
-    hh = h[0]
+    state = np.array([-1, -1, -1, 0, 0], dtype=np.int64)
+    hh = h[targets[0]]
     cut2 = (support * hh) * (support * hh)
-    w0 = kernel_w(code, dim, 0.0, hh, norm, support)
-    nc = 0
-    last = (-1, -1, -1)
-    cell_end = 0
-    for i in range(npart):
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            c = (cell[2] * dims[1] + cell[1]) * dims[0] + cell[0]
-            cell_end = cell_start[c + 1]
-            last = cell
-        ti = slot[i]
-        if ti >= 0 and self_term:
-            rho[ti] += mass[i] * w0
-        # the later rows of i's own cell, then the later cells
-        tail = cell_end - i - 1
-        for k in range(tail):
-            j = i + 1 + k
-            cand_row[nc + k] = j
-            cand_pos[0, nc + k] = pos[j, 0]
-            cand_pos[1, nc + k] = pos[j, 1]
-            cand_pos[2, nc + k] = pos[j, 2]
-        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc + tail, cand_row, cand_pos,
-                          rows, dist2)
-        acc = 0.0
+    w0 = kernel_w(code, dim, 0.0, hh, norm, support) if self_term else 0.0
+    for t in range(n):
+        i = targets[t]
+        nc = _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slot,
+                         cand_row, cand_pos, state)
+        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos, rows,
+                          dist2)
+        acc = mass[i] * w0
         cnt = 0
+        mi = mass[i]
         for k in range(m):
-            j = rows[k]
-            tj = slot[j]
-            if ti < 0 and tj < 0:
-                continue
             r2 = dist2[k]
             if r2 == 0.0 and singular:
                 continue
+            j = rows[k]
             w = kernel_w(code, dim, r2, hh, norm, support)
-            if tj >= 0:
-                rho[tj] += mass[i] * w
-                nngb[tj] += 1
             acc += mass[j] * w
             cnt += 1
-        if ti >= 0:
-            rho[ti] += acc
-            nngb[ti] += cnt
+            tj = slot[j]
+            if tj >= 0:
+                rho[tj] += mi * w
+                nngb[tj] += 1
+        rho[t] += acc
+        nngb[t] += cnt
     return rho, nngb
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
 def hydro_pairs_once(targets, slot, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_start,
-                     dims, half, code, dim, norm, support, av, alpha, beta, xi):
+                     dims, later, rest, code, dim, norm, support, av, alpha, beta, xi):
     """Accelerations, du/dt and signal speeds of ``targets``, each pair once (see the module)."""
     if code == GASPHER and dim == 3:
         return _hydro_once(GASPHER, 3, targets, slot, pos, vel, mass, h, rho, pres, cs,
-                           cell_coord, cell_start, dims, half, norm, support, av, alpha, beta,
-                           xi)
+                           cell_coord, cell_start, dims, later, rest, norm, support, av, alpha,
+                           beta, xi)
     if code == CUBIC and dim == 3:
         return _hydro_once(CUBIC, 3, targets, slot, pos, vel, mass, h, rho, pres, cs,
-                           cell_coord, cell_start, dims, half, norm, support, av, alpha, beta,
-                           xi)
+                           cell_coord, cell_start, dims, later, rest, norm, support, av, alpha,
+                           beta, xi)
     return _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                       cell_start, dims, half, norm, support, av, alpha, beta, xi)
+                       cell_start, dims, later, rest, norm, support, av, alpha, beta, xi)
 
 
 @njit(inline="always", fastmath=True, error_model="numpy")
 def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                cell_start, dims, half, norm, support, av, alpha, beta, xi):
+                cell_start, dims, later, rest, norm, support, av, alpha, beta, xi):
     n = targets.size
     acc = np.zeros((n, 3))
     dudt = np.zeros(n)
     mumax = np.zeros(n)
     vsig = np.zeros(n)
-    npart = pos.shape[0]
-    if npart == 0:
+    if n == 0:
         return acc, dudt, vsig
+    npart = pos.shape[0]
     p_over_rho2 = np.empty(npart)
     for j in range(npart):
         p_over_rho2[j] = pres[j] / (rho[j] * rho[j])
-    runs = offset_runs(half)
+    later_runs = offset_runs(later)
+    rest_runs = offset_runs(rest)
     cand_row = np.empty(npart, dtype=np.int64)
     cand_pos = np.empty((3, npart))
     rows = np.empty(npart, dtype=np.int64)
     dist2 = np.empty(npart)
-    hh = h[0]
+    state = np.array([-1, -1, -1, 0, 0], dtype=np.int64)
+    hh = h[targets[0]]
     cut2 = (support * hh) * (support * hh)
     xi2 = (xi * hh) * (xi * hh)
-    nc = 0
-    last = (-1, -1, -1)
-    cell_end = 0
-    for i in range(npart):
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            c = (cell[2] * dims[1] + cell[1]) * dims[0] + cell[0]
-            cell_end = cell_start[c + 1]
-            last = cell
-        tail = cell_end - i - 1
-        for k in range(tail):
-            j = i + 1 + k
-            cand_row[nc + k] = j
-            cand_pos[0, nc + k] = pos[j, 0]
-            cand_pos[1, nc + k] = pos[j, 1]
-            cand_pos[2, nc + k] = pos[j, 2]
+    for t in range(n):
+        i = targets[t]
+        nc = _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slot,
+                         cand_row, cand_pos, state)
         px = pos[i, 0]
         py = pos[i, 1]
         pz = pos[i, 2]
-        m = select_within(px, py, pz, cut2, nc + tail, cand_row, cand_pos, rows, dist2)
-        ti = slot[i]
+        m = select_within(px, py, pz, cut2, nc, cand_row, cand_pos, rows, dist2)
         vx = vel[i, 0]
         vy = vel[i, 1]
         vz = vel[i, 2]
@@ -206,9 +230,6 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
             if r2 == 0.0:
                 continue
             j = rows[k]
-            tj = slot[j]
-            if ti < 0 and tj < 0:
-                continue
             dx = px - pos[j, 0]
             dy = py - pos[j, 1]
             dz = pz - pos[j, 2]
@@ -224,6 +245,7 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
             du += mj * fen * f * vdotx
             if mu > mu_i:
                 mu_i = mu
+            tj = slot[j]
             if tj >= 0:
                 acc[tj, 0] += mi * g * dx
                 acc[tj, 1] += mi * g * dy
@@ -232,13 +254,12 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
                 dudt[tj] += mi * (fmom - fen) * f * vdotx
                 if mu > mumax[tj]:
                     mumax[tj] = mu
-        if ti >= 0:
-            acc[ti, 0] += ax
-            acc[ti, 1] += ay
-            acc[ti, 2] += az
-            dudt[ti] += du
-            if mu_i > mumax[ti]:
-                mumax[ti] = mu_i
+        acc[t, 0] += ax
+        acc[t, 1] += ay
+        acc[t, 2] += az
+        dudt[t] += du
+        if mu_i > mumax[t]:
+            mumax[t] = mu_i
     for t in range(n):
         c = cs[targets[t]]
         if av == NO_VISCOSITY:
