@@ -30,12 +30,14 @@ def main(argv=None):
     p.add_argument("--kernels", nargs="+")
     p.add_argument("--cutoffs", nargs="+", type=float)
     p.add_argument("--h-over-dx", nargs="+", type=float, dest="h_over_dx")
+    p.add_argument("--caps", nargs="+", type=int, help="neighbour caps (0 = none, the default)")
+    p.add_argument("--stem", help="output name instead of tradeoff[_quick] (e.g. tradeoff_caps)")
     p.add_argument("--plot-only", action="store_true",
                    help="redraw the plots from benchmarks/results/tradeoff.csv")
     p.add_argument("--table", action="store_true",
                    help="print the CSV as the Markdown table of docs/tradeoff.md and each front")
     a = p.parse_args(argv)
-    stem = "tradeoff_quick" if a.quick else "tradeoff"
+    stem = a.stem or ("tradeoff_quick" if a.quick else "tradeoff")
     if a.table:
         rows = read_rows(os.path.join(RESULTS, stem + ".csv"))
         print(markdown_table(rows))
@@ -47,7 +49,7 @@ def main(argv=None):
         return 0
     run_tradeoff(a.kernels, a.cutoffs, a.h_over_dx, quick=a.quick, out_dir=RESULTS, img_dir=IMG,
                  command=" ".join(["python benchmarks/tradeoff.py"] + sys.argv[1:]),
-                 echo=lambda s: print(s, flush=True))
+                 echo=lambda s: print(s, flush=True), caps=a.caps, stem=a.stem)
     return 0
 
 

@@ -147,8 +147,8 @@ class _LoopClock:
         return timed
 
     def _force_once(self, fn):
-        """The fast mode's force loop: its pairs are the density pass's (one cutoff), so
-        they are taken from the last density call rather than counted again."""
+        """The fast mode's and the cap's force loop: its pairs are the density pass's (the
+        same pair set), so they are taken from the last density call, not counted again."""
         def timed(*args):
             c0, w0 = time.thread_time(), time.perf_counter()
             out = fn(*args)
@@ -164,16 +164,20 @@ class _LoopClock:
         @contextlib.contextmanager
         def swap():
             saved = (sim_module.density_sum, sim_module.hydro_forces,
-                     sim_module.density_pairs_once, sim_module.hydro_pairs_once)
+                     sim_module.density_pairs_once, sim_module.hydro_pairs_once,
+                     sim_module.density_capped, sim_module.hydro_forces_capped)
             sim_module.density_sum = self._density(saved[0])
             sim_module.hydro_forces = self._force(saved[1])
             sim_module.density_pairs_once = self._density(saved[2])
             sim_module.hydro_pairs_once = self._force_once(saved[3])
+            sim_module.density_capped = self._density(saved[4])
+            sim_module.hydro_forces_capped = self._force_once(saved[5])
             try:
                 yield self
             finally:
                 (sim_module.density_sum, sim_module.hydro_forces,
-                 sim_module.density_pairs_once, sim_module.hydro_pairs_once) = saved
+                 sim_module.density_pairs_once, sim_module.hydro_pairs_once,
+                 sim_module.density_capped, sim_module.hydro_forces_capped) = saved
         return swap()
 
     def take(self):

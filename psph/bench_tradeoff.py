@@ -54,8 +54,13 @@ VARIANTS = {
 TRUNCATED = ("gaussian", "gasper", "gasper_paper")
 CUTOFFS = (2.0, 3.0, 4.0, 6.0, 8.0, 10.0)
 H_OVER_DX = (1.0, 1.5, 2.0, 3.0)
-#: the sweep runs without the neighbour cap ([kernel] neighbour_cap; docs/method.md)
-NEIGHBOUR_CAP = "none"
+#: neighbour caps ([kernel] neighbour_cap, docs/method.md): 0 = none, the default sweep
+CAPS = (0,)
+#: the free-edge box (jobs/freeedge_box.toml, quick: 25 x 25 to T = 2000) only where the
+#: support (in spacings) stays at most this: 2D pairs grow as its square
+MAX_SUPPORT_BOX = {False: 6.0, True: 3.0}
+BOX_SCENE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                         "jobs", "freeedge_box.toml")
 
 #: problem sizes: full and --quick
 SIZES = {
@@ -79,7 +84,7 @@ SOD_SCENE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file_
 
 COLUMNS = ["kernel", "type", "self_term", "normalisation", "cutoff_l", "support_h", "h_over_dx",
            "support_dx", "neighbour_cap", "sod_l1_rho", "sod_steps", "sod_cpu_s_per_particle_step",
-           "wave_1d", "wave_3d", "bias_1d", "bias_3d", "cost_s_per_particle_step",
+           "wave_1d", "wave_3d", "bias_1d", "bias_3d", "box_drift", "cost_s_per_particle_step",
            "neighbours_per_particle", "bytes_per_particle", "cost_n", "cost_steps",
            "load_1min", "point_cpu_s", "note", "command"]
 
@@ -88,18 +93,23 @@ class TradeoffError(ValueError):
     """A bad argument of ``psph bench tradeoff``: the message names it and the fix."""
 
 
-def points(kernels=None, cutoffs=None, ratios=None):
-    """The (kernel, cutoff or None, h/dx) points of a sweep, checked.
+def points(kernels=None, cutoffs=None, ratios=None, caps=None):
+    """The (kernel, cutoff or None, h/dx, neighbour cap) points of a sweep, checked.
 
     Raises
     ------
     TradeoffError
-        An unknown kernel name (the message lists the accepted ones), or a
-        cutoff or h/dx that is not a positive finite number.
+        An unknown kernel name (the message lists the accepted ones), a
+        cutoff or h/dx that is not a positive finite number, or a cap that is
+        not a whole number >= 0.
     """
     kernels = list(VARIANTS) if kernels is None else list(kernels)
     cutoffs = CUTOFFS if cutoffs is None else tuple(cutoffs)
     ratios = H_OVER_DX if ratios is None else tuple(ratios)
+    caps = CAPS if caps is None else tuple(caps)
+    for c in caps:
+        if isinstance(c, bool) or not isinstance(c, int) or c < 0:
+            raise TradeoffError(f"--caps: {c!r} is not a neighbour count (0 = no cap)")
     for k in kernels:
         if k not in VARIANTS:
             raise TradeoffError(f"--kernels: unknown kernel {k!r}; accepted: "
@@ -115,7 +125,8 @@ def points(kernels=None, cutoffs=None, ratios=None):
     for k in kernels:
         for l in (cutoffs if k in TRUNCATED else (None,)):
             for r in ratios:
-                out.append((k, None if l is None else float(l), float(r)))
+                for c in (caps or (0,)):
+                    out.append((k, None if l is None else float(l), float(r), int(c)))
     return out
 
 
@@ -125,13 +136,14 @@ def support_h(kernel: str, cutoff) -> float:
     return get_kernel(v["type"], 1, 4.0 if cutoff is None else cutoff).support
 
 
-def _kernel_table(kernel, cutoff, h):
-    return {**VARIANTS[kernel], "h": h, "cutoff": 4.0 if cutoff is None else cutoff}
+def _kernel_table(kernel, cutoff, h, cap=0):
+    return {**VARIANTS[kernel], "h": h, "cutoff": 4.0 if cutoff is None else cutoff,
+            "neighbour_cap": int(cap)}
 
 
 # -- error figures -----------------------------------------------------------
 
-def sod_error(kernel, cutoff, ratio, preset=None):
+def sod_error(kernel, cutoff, ratio, preset=None, cap=0):
     """L1(rho) of jobs/sod_a.toml with this kernel at h = ratio dx; (L1, steps, CPU s / particle-step).
 
     The walls are at least as thick as the support (as in benchmarks/accuracy_sod.py).
@@ -148,7 +160,7 @@ def sod_error(kernel, cutoff, ratio, preset=None):
     dx = (base.setup.x_max - base.setup.x_min) / (n - 1)
     n_fixed = max(5, int(math.ceil(support_h(kernel, cutoff) * ratio)) + 1)
     sets = [f"kernel.{key}={value!r}" if not isinstance(value, str) else f"kernel.{key}={value}"
-            for key, value in _kernel_table(kernel, cutoff, ratio * dx).items()]
+            for key, value in _kernel_table(kernel, cutoff, ratio * dx, cap).items()]
     scene = load_scene(SOD_SCENE, preset, sets + [f"setup.n_fixed={n_fixed}"])
     with tempfile.TemporaryDirectory() as tmp:
         c0 = time.thread_time()
@@ -166,7 +178,7 @@ def lattice_ratio(kernel, ratio):
     return ratio * LATTICE_NUDGE if kernel in TRUNCATED else ratio
 
 
-def lattice_bias(kernel, cutoff, ratio, dim, k=None):
+def lattice_bias(kernel, cutoff, ratio, dim, k=None, cap=0):
     """rho / rho_true - 1 of summation density on a perfect periodic lattice, h =
     lattice_ratio(kernel, ratio) dx.
 
@@ -183,7 +195,7 @@ def lattice_bias(kernel, cutoff, ratio, dim, k=None):
         k = max({1: 64, 2: 12, 3: 12}[dim], int(math.ceil(2 * s)) + 2)
     scene = resolve({
         "scene": {"name": "tradeoff_bias", "dimension": dim, "end_time": 1.0},
-        "kernel": _kernel_table(kernel, cutoff, lattice_ratio(kernel, ratio) / k),
+        "kernel": _kernel_table(kernel, cutoff, lattice_ratio(kernel, ratio) / k, cap),
         "boundaries": {"periodic": ["x", "y", "z"][:dim]},
         "setup": {"kind": "lattice", "n_per_axis": k, "rho": 1.0},
     }, "psph bench tradeoff")
@@ -191,7 +203,7 @@ def lattice_bias(kernel, cutoff, ratio, dim, k=None):
     return float(np.mean(sim.store["density"]) / kernel_weight(scene)) - 1.0
 
 
-def wave_speed(kernel, cutoff, ratio, dim, n):
+def wave_speed(kernel, cutoff, ratio, dim, n, cap=0):
     """c_eff / c of the linear standing wave (psph.analysis.waves), n particles per wavelength,
     h = lattice_ratio(kernel, ratio) dx."""
     from psph.analysis.waves import linear_wave_speed
@@ -199,10 +211,35 @@ def wave_speed(kernel, cutoff, ratio, dim, n):
     v = VARIANTS[kernel]
     return linear_wave_speed(v["type"], lattice_ratio(kernel, ratio), n=n, self_term=v["self_term"],
                              cutoff=4.0 if cutoff is None else cutoff, dim=dim,
-                             normalisation=v["normalisation"])
+                             normalisation=v["normalisation"], neighbour_cap=cap)
 
 
-def step_cost(kernel, cutoff, ratio, k, steps, isolate=True):
+def box_drift(kernel, cutoff, ratio, cap=0):
+    """The quick free-edge box (jobs/freeedge_box.toml, 25 x 25 to T = 2000) at h = ratio dx:
+    the drift of the mean specific total energy E_tot / M at the end (absolute).
+
+    The walls get enough rows to hold the support (2 at h = dx, as in the paper).
+    """
+    import tempfile
+
+    from psph.analysis.freeedge import box_summary
+    from psph.run import run_scene
+    from psph.scene import load_scene
+
+    base = load_scene(BOX_SCENE, "quick")
+    rows = max(base.setup.wall_rows, int(math.ceil(support_h(kernel, cutoff) * ratio)))
+    sets = [f"kernel.{key}={value!r}" if not isinstance(value, str) else f"kernel.{key}={value}"
+            for key, value in _kernel_table(kernel, cutoff, ratio * base.setup.spacing,
+                                            cap).items()]
+    # the scheme first: a layer naming a scheme drops the scheme keys set before it
+    scene = load_scene(BOX_SCENE, "quick", ["kernel.scheme=none"] + sets
+                       + [f"setup.wall_rows={rows}"])
+    with tempfile.TemporaryDirectory() as tmp:
+        run_scene(scene, tmp, progress=False, overwrite=True)
+        return box_summary(tmp)["drift"]
+
+
+def step_cost(kernel, cutoff, ratio, k, steps, isolate=True, cap=0):
     """Cost of the ``psph bench step`` scene (3D, k^3 particles) at h = ratio dx: the record
     of :func:`psph.bench_step.measure_step` (median thread CPU time of ``steps`` steps).
 
@@ -215,7 +252,8 @@ def step_cost(kernel, cutoff, ratio, k, steps, isolate=True):
         import subprocess
 
         code = ("import json, sys; from psph.bench_tradeoff import step_cost; "
-                f"r = step_cost({kernel!r}, {cutoff!r}, {ratio!r}, {k!r}, {steps!r}, False); "
+                f"r = step_cost({kernel!r}, {cutoff!r}, {ratio!r}, {k!r}, {steps!r}, False, "
+                f"{int(cap)!r}); "
                 "r.pop('per_step'); print(json.dumps(r))")
         env = dict(os.environ)
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -238,19 +276,20 @@ def step_cost(kernel, cutoff, ratio, k, steps, isolate=True):
     d = scene.to_dict()
     d["kernel"]["self_term"] = v["self_term"]
     d["kernel"]["normalisation"] = v["normalisation"]
+    d["kernel"]["neighbour_cap"] = int(cap)
     record, _ = measure_step(resolve(d, scene.source), steps)
     return record
 
 
-def point_command(kernel, cutoff, ratio, quick=False) -> str:
+def point_command(kernel, cutoff, ratio, quick=False, cap=0) -> str:
     """The one command that reproduces one point (its row in a fresh CSV)."""
     parts = ["psph bench tradeoff", "--quick" if quick else None, f"--kernels {kernel}",
              None if cutoff is None else f"--cutoffs {cutoff:g}", f"--h-over-dx {ratio:g}",
-             "--out DIR"]
+             f"--caps {cap}" if cap else None, "--out DIR"]
     return " ".join(p for p in parts if p)
 
 
-def measure_point(kernel, cutoff, ratio, quick=False) -> dict:
+def measure_point(kernel, cutoff, ratio, quick=False, cap=0) -> dict:
     """Every error figure and the cost of one point; a figure that fails is NaN and says why."""
     from psph.scene import SceneError
     from psph.simulation import SimulationError
@@ -261,7 +300,8 @@ def measure_point(kernel, cutoff, ratio, quick=False) -> dict:
     row = {"kernel": kernel, "type": v["type"], "self_term": v["self_term"],
            "normalisation": v["normalisation"], "cutoff_l": "" if cutoff is None else cutoff,
            "support_h": s_h, "h_over_dx": ratio, "support_dx": s_h * ratio,
-           "neighbour_cap": NEIGHBOUR_CAP, "command": point_command(kernel, cutoff, ratio, quick)}
+           "neighbour_cap": str(cap) if cap else "none",
+           "command": point_command(kernel, cutoff, ratio, quick, cap)}
     notes = []
     c0 = time.thread_time()
 
@@ -272,13 +312,20 @@ def measure_point(kernel, cutoff, ratio, quick=False) -> dict:
             notes.append(f"{name}: {type(exc).__name__}: {str(exc).splitlines()[0][:120]}")
             return None
 
-    sod = attempt("sod", lambda: sod_error(kernel, cutoff, ratio, size["sod_preset"]))
+    sod = attempt("sod", lambda: sod_error(kernel, cutoff, ratio, size["sod_preset"], cap))
     row["sod_l1_rho"], row["sod_steps"], row["sod_cpu_s_per_particle_step"] = (
         sod if sod is not None else (math.nan, "", math.nan))
-    w1 = attempt("wave_1d", lambda: wave_speed(kernel, cutoff, ratio, 1, size["wave_n_1d"]))
+    w1 = attempt("wave_1d", lambda: wave_speed(kernel, cutoff, ratio, 1, size["wave_n_1d"],
+                                                cap))
     row["wave_1d"] = math.nan if w1 is None else w1
-    b1 = attempt("bias_1d", lambda: lattice_bias(kernel, cutoff, ratio, 1))
+    b1 = attempt("bias_1d", lambda: lattice_bias(kernel, cutoff, ratio, 1, cap=cap))
     row["bias_1d"] = math.nan if b1 is None else b1
+    if s_h * ratio > MAX_SUPPORT_BOX[quick]:
+        row["box_drift"] = math.nan
+        notes.append(f"box not run: support {s_h * ratio:g} dx > {MAX_SUPPORT_BOX[quick]:g} dx")
+    else:
+        drift = attempt("box", lambda: box_drift(kernel, cutoff, ratio, cap))
+        row["box_drift"] = math.nan if drift is None else drift
     k3 = size["lattice_3d"]
     for key in ("wave_3d", "bias_3d", "cost_s_per_particle_step", "neighbours_per_particle",
                 "bytes_per_particle", "cost_n", "cost_steps"):
@@ -287,11 +334,20 @@ def measure_point(kernel, cutoff, ratio, quick=False) -> dict:
         notes.append(f"3D not run: support {s_h * ratio:g} dx > {MAX_SUPPORT_3D[quick]:g} dx "
                      f"(the {k3}^3 lattice would need to grow)")
     else:
-        w3 = attempt("wave_3d", lambda: wave_speed(kernel, cutoff, ratio, 3, k3))
+        if cap:
+            # on the perfect lattice a cap inside a neighbour shell (K = 40 in the sc
+            # lattice's shell of 24 from 33 to 56) makes the pair set jump as the wave
+            # moves the particles: measured c_eff / c = 32.9 at K = 40, 6.46 at 60, and
+            # 0.959 / 0.964 at the shell closures 56 / 80 (gasper l = 3, h = dx, 8^3)
+            w3 = None
+            notes.append("wave_3d not run with a cap (perfect-lattice shell ties)")
+        else:
+            w3 = attempt("wave_3d", lambda: wave_speed(kernel, cutoff, ratio, 3, k3, cap))
         row["wave_3d"] = math.nan if w3 is None else w3
-        b3 = attempt("bias_3d", lambda: lattice_bias(kernel, cutoff, ratio, 3, k3))
+        b3 = attempt("bias_3d", lambda: lattice_bias(kernel, cutoff, ratio, 3, k3, cap))
         row["bias_3d"] = math.nan if b3 is None else b3
-        rec = attempt("cost", lambda: step_cost(kernel, cutoff, ratio, k3, size["cost_steps"]))
+        rec = attempt("cost", lambda: step_cost(kernel, cutoff, ratio, k3, size["cost_steps"],
+                                                cap=cap))
         if rec is not None:
             row["cost_s_per_particle_step"] = rec["median_step_cpu_s"] / rec["n_particles"]
             row["neighbours_per_particle"] = rec["mean_neighbours"]
@@ -330,7 +386,8 @@ def read_rows(path):
 
 
 def run_tradeoff(kernels=None, cutoffs=None, ratios=None, quick=False,
-                 out_dir="benchmarks/results", img_dir=None, command=None, echo=print):
+                 out_dir="benchmarks/results", img_dir=None, command=None, echo=print,
+                 caps=None, stem=None):
     """Measure every point, append each row to ``tradeoff[_quick].csv`` as it comes, write
     the sidecar ``.txt`` (machine, date, load, command) and the Pareto plots.
 
@@ -341,9 +398,9 @@ def run_tradeoff(kernels=None, cutoffs=None, ratios=None, quick=False,
     """
     from psph.bench import machine_info
 
-    pts = points(kernels, cutoffs, ratios)
+    pts = points(kernels, cutoffs, ratios, caps)
     os.makedirs(out_dir, exist_ok=True)
-    stem = "tradeoff_quick" if quick else "tradeoff"
+    stem = stem or ("tradeoff_quick" if quick else "tradeoff")
     csv_path = os.path.join(out_dir, stem + ".csv")
     txt_path = os.path.join(out_dir, stem + ".txt")
     command = command or " ".join(["psph"] + sys.argv[1:])
@@ -355,7 +412,8 @@ def run_tradeoff(kernels=None, cutoffs=None, ratios=None, quick=False,
             f"python {machine['python']}, numpy {machine['numpy']}, numba {machine['numba']}",
             f"load average at start: {machine['load_average']}",
             "cost: 3D psph bench step scene, median thread CPU time per particle-step; "
-            "neighbour cap: none (the sweep does not run the cap mode)"]
+            "neighbour caps: " + ", ".join(str(c) if c else "none"
+                                           for c in sorted({p[3] for p in pts}))]
     with open(txt_path, "w") as f:
         f.write("\n".join(head) + "\n")
     rows = []
@@ -364,8 +422,8 @@ def run_tradeoff(kernels=None, cutoffs=None, ratios=None, quick=False,
         f.write("".join(f"# {line}\n" for line in head))
         w = csv.writer(f)
         w.writerow(COLUMNS)
-        for i, (k, l, r) in enumerate(pts):
-            row = measure_point(k, l, r, quick)
+        for i, (k, l, r, c) in enumerate(pts):
+            row = measure_point(k, l, r, quick, c)
             rows.append(row)
             w.writerow([_fmt(row[c]) for c in COLUMNS])
             f.flush()
@@ -383,9 +441,11 @@ def run_tradeoff(kernels=None, cutoffs=None, ratios=None, quick=False,
 
 def format_row(row, i, n) -> str:
     l = f"l={row['cutoff_l']:g}" if row["cutoff_l"] != "" else "    "
-    return (f"[{i}/{n}] {row['kernel']:12s} {l:5s} h/dx={row['h_over_dx']:<4g} "
+    cap = f"cap {row['neighbour_cap']} " if row["neighbour_cap"] != "none" else ""
+    return (f"[{i}/{n}] {row['kernel']:12s} {l:5s} h/dx={row['h_over_dx']:<4g} {cap}"
             f"sod {_fmt(row['sod_l1_rho']):>9s}  c1 {_fmt(row['wave_1d']):>8s}  "
             f"c3 {_fmt(row['wave_3d']):>8s}  bias3 {_fmt(row['bias_3d']):>10s}  "
+            f"box {_fmt(row['box_drift']):>10s}  "
             f"cost {_fmt(row['cost_s_per_particle_step']):>9s} s  "
             f"nb {_fmt(row['neighbours_per_particle']):>7s}  {row['point_cpu_s']:.0f} s cpu"
             + (f"  [{row['note']}]" if row["note"] else ""))

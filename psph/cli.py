@@ -157,8 +157,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="directory for the JSON (default: bench's --out, benchmarks/results)")
     bt = bsub.add_parser("tradeoff", help="error figures against cost per kernel, l and h/dx",
                          description="For each kernel, cutoff l (Gaussian and GASPHER only) and "
-                         "h/dx: Sod L1(rho), the linear sound speed in 1D and 3D and the lattice "
-                         "density bias, against the 3D step's CPU time, neighbours and memory "
+                         "h/dx (and neighbour cap): Sod L1(rho), the linear sound speed in 1D and 3D, "
+                         "the lattice density bias and the free-edge box's energy drift, against the 3D step's CPU time, neighbours and memory "
                          "per particle; tradeoff.csv, a sidecar .txt and Pareto plots into --out "
                          "(docs/tradeoff.md).")
     bt.add_argument("--quick", dest="tradeoff_quick", action="store_true",
@@ -170,6 +170,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="truncation l of the Gaussian and GASPHER in h (default 2 3 4 6 8 10)")
     bt.add_argument("--h-over-dx", nargs="+", type=_time, metavar="R", dest="h_over_dx",
                     help="smoothing length over particle spacing (default 1 1.5 2 3)")
+    bt.add_argument("--caps", nargs="+", type=int, metavar="K",
+                    help="neighbour caps ([kernel] neighbour_cap; 0 = none, the default)")
     bt.add_argument("--out", dest="tradeoff_out", default=None, metavar="DIR",
                     help="directory for the CSV, .txt and plots (default: bench's --out, "
                     "benchmarks/results)")
@@ -325,11 +327,12 @@ def _bench_tradeoff(args) -> int:
 
     out = args.tradeoff_out or args.out
     try:
-        points(args.kernels, args.cutoffs, args.h_over_dx)   # every bad argument before any run
+        points(args.kernels, args.cutoffs, args.h_over_dx, args.caps)  # bad arguments first
     except TradeoffError as exc:
         raise SceneError(str(exc)) from None
     run_tradeoff(args.kernels, args.cutoffs, args.h_over_dx, quick=args.quick or args.tradeoff_quick,
-                 out_dir=out, img_dir=args.img or out, command=" ".join(["psph"] + args.argv))
+                 out_dir=out, img_dir=args.img or out, command=" ".join(["psph"] + args.argv),
+                 caps=args.caps)
     return 0
 
 

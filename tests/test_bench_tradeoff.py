@@ -43,7 +43,7 @@ def test_quick_sweep_writes_one_row_per_point_and_its_sidecar(quick_sweep):
     assert "load average at end" in (out / "tradeoff_quick.txt").read_text()
     for r in rows:
         # every figure measured (support 2 and 3 dx fit the quick 8^3 lattice) ...
-        for key in ("sod_l1_rho", "wave_1d", "wave_3d", "bias_1d", "bias_3d",
+        for key in ("sod_l1_rho", "wave_1d", "wave_3d", "bias_1d", "bias_3d", "box_drift",
                     "cost_s_per_particle_step", "neighbours_per_particle"):
             assert math.isfinite(r[key]), (r["kernel"], key)
         assert r["note"] == ""
@@ -96,12 +96,17 @@ def test_a_non_positive_cutoff_or_h_over_dx_is_refused_by_the_parser(argv, capsy
 
 def test_points_sweep_the_cutoff_only_for_truncated_kernels():
     pts = points(["cubic", "gasper"], [2, 4], [1, 2])
-    assert pts == [("cubic", None, 1.0), ("cubic", None, 2.0), ("gasper", 2.0, 1.0),
-                   ("gasper", 2.0, 2.0), ("gasper", 4.0, 1.0), ("gasper", 4.0, 2.0)]
+    assert pts == [("cubic", None, 1.0, 0), ("cubic", None, 2.0, 0), ("gasper", 2.0, 1.0, 0),
+                   ("gasper", 2.0, 2.0, 0), ("gasper", 4.0, 1.0, 0), ("gasper", 4.0, 2.0, 0)]
     # the full default sweep: 4 compact kernels x 4 h/dx + 3 truncated x 6 l x 4 h/dx
     assert len(points()) == 16 + 72
+    # neighbour caps multiply the points; 0 is no cap
+    assert points(["gasper"], [3], [1], [0, 40, 60]) == [("gasper", 3.0, 1.0, c)
+                                                         for c in (0, 40, 60)]
     with pytest.raises(TradeoffError, match="positive"):
         points(["gaussian"], [float("nan")], [1.0])
+    with pytest.raises(TradeoffError, match="--caps"):
+        points(["gaussian"], [3], [1.0], [-1])
 
 
 def test_pareto_front_keeps_the_points_nothing_beats_on_both_axes():
@@ -109,3 +114,23 @@ def test_pareto_front_keeps_the_points_nothing_beats_on_both_axes():
     err = [0.5, 0.4, 0.6, 0.45, 0.1, 0.9]
     # (2, 0.6) loses to (2, 0.4), (3, 0.45) to (2, 0.4)
     assert pareto_front(cost, err) == [5, 0, 1, 4]
+
+
+def test_box_drift_of_the_cubic_spline_equals_the_quick_sph_box(quick_sweep, tmp_path):
+    # given the quick sweep's cubic point at h = dx and the quick box run as a user would
+    # run classical SPH on it
+    from psph.analysis.freeedge import box_summary
+    from psph.run import run_scene
+    from psph.scene import load_scene
+
+    _, out = quick_sweep
+    cubic = read_rows(out / "tradeoff_quick.csv")[0]
+    from psph.bench_tradeoff import BOX_SCENE
+
+    scene = load_scene(BOX_SCENE, "quick", ["kernel.scheme=sph"])
+    run_scene(scene, str(tmp_path / "box"), progress=False)
+    # then the sweep's box drift is that run's (the same scene: the scheme override must
+    # not undo the sweep's kernel keys); CSV rounding 6 digits; measured 1.34379e-9 both
+    direct = box_summary(str(tmp_path / "box"))["drift"]
+    assert cubic["box_drift"] == pytest.approx(direct, rel=1e-5)
+    assert 1e-10 < abs(direct) < 1e-8

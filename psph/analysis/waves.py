@@ -13,11 +13,12 @@ import numpy as np
 
 def linear_wave_speed(kernel: str, h_over_dx: float, n: int = 100, self_term: str = "auto",
                       cutoff: float = 4.0, amplitude: float = 1e-4, dim: int = 1,
-                      normalisation: str = "unit") -> float:
+                      normalisation: str = "unit", neighbour_cap: int = 0) -> float:
     """c_eff / c of a standing sound wave of wavelength L = n dx (c = 1, gamma = 5/3).
 
     ``dim`` = 2 or 3 runs a plane wave along x on a periodic n^dim lattice;
-    ``normalisation`` is the kernel's (GASPHER 1D: "unit" or eq. 8's "printed").
+    ``normalisation`` is the kernel's (GASPHER 1D: "unit" or eq. 8's "printed");
+    ``neighbour_cap`` the [kernel] key (0: none).
     """
     from psph.scene import resolve
     from psph.simulation import Simulation
@@ -25,7 +26,7 @@ def linear_wave_speed(kernel: str, h_over_dx: float, n: int = 100, self_term: st
     scene = resolve({
         "scene": {"name": "sound_wave", "dimension": dim, "end_time": 1.0},
         "kernel": {"type": kernel, "h": h_over_dx / n, "cutoff": cutoff, "self_term": self_term,
-                   "normalisation": normalisation},
+                   "normalisation": normalisation, "neighbour_cap": int(neighbour_cap)},
         "physics": {"artificial_viscosity": "none"},
         "boundaries": {"periodic": ["x", "y", "z"][:dim]},
         "setup": {"kind": "lattice", "n_per_axis": n, "u": 0.9, "rho": 1.0},  # c^2 = 10/9 u
