@@ -340,3 +340,40 @@ def test_h_grown_past_the_periodic_box_stops_with_the_fix(tmp_path):
     with pytest.raises(SimulationError, match="more than a periodic length of the box .*"
                        "enlarge the periodic box .* or lower kernel.eta"):
         Simulation(load_scene(path)).step()
+
+
+@pytest.mark.parametrize("sets, bias", [(["kernel.scheme=asph"], 1.0017642319400388),
+                                        (["kernel.scheme=asph", "kernel.eta=1.1"],
+                                         1.0003830414366128),
+                                        (["kernel.scheme=sph", "kernel.h=0.3"], None)])
+def test_summation_masses_make_the_tube_read_its_states(sets, bias):
+    # given the quick Sod A with [setup] summation_masses = true (masses divided by the
+    # lattice bias b of the kernel at the run's h / dx), and without
+    from psph.setups.shock_tube import lattice_bias, spacing
+    from psph.simulation import Simulation
+
+    on = load_scene(SOD, "quick", sets + ["setup.summation_masses=true"])
+    b = lattice_bias(on.kernel, spacing(on.setup))
+    if bias is not None:
+        # the lattice sum of the cubic at eta 1.2 / 1.1 (h = 1.198 / 1.100 dx)
+        assert b == pytest.approx(bias, rel=1e-12)
+    for sc, want in ((on, 1.0), (load_scene(SOD, "quick", sets), b)):
+        sim = Simulation(sc)
+        s, st = sim.store, sc.setup
+        x = s["position"][:, 0]
+        far = 4.0 * float(np.max(s["smoothing_length"])) * 2.0
+        inner = ~s["fixed"] & (np.abs(x - st.x_interface) > far) & \
+            (x > st.x_min + st.n_fixed * spacing(st) + far) & \
+            (x < st.x_max - st.n_fixed * spacing(st) - far)
+        rho0 = np.where(x < st.x_interface, st.rho_left, st.rho_right)
+        # then away from walls and diaphragm the summation density reads b rho without the
+        # option and rho with it, to 1e-12 (a uniform lattice: every particle sees the sum)
+        assert inner.sum() > 100
+        assert np.max(np.abs(s["density"][inner] / rho0[inner] - want)) < 1e-12
+
+
+def test_summation_masses_refuse_the_volume_self_term():
+    from psph.scene import SceneError
+
+    with pytest.raises(SceneError, match="summation_masses = true with .*self_term = 'volume'"):
+        load_scene(SOD, "quick", ["kernel.scheme=gasper", "setup.summation_masses=true"])

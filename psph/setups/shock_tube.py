@@ -30,6 +30,10 @@ SCHEMA = {
     "n_fixed": Key(int, 5, non_negative, doc="fixed wall particles at each end"),
     "v_left": Key(NUMBER, 0.0, doc="velocity of the left gas (colliding streams: v_left > 0)"),
     "v_right": Key(NUMBER, 0.0, doc="velocity of the right gas"),
+    "summation_masses": Key(bool, False,
+                            doc="masses scaled so that the summation density of the "
+                            "uniform lattice reads rho_left / rho_right (removes the "
+                            "kernel's lattice bias; default: m = rho dx, the paper's)"),
 }
 
 
@@ -58,6 +62,12 @@ def check(d: dict):
     if s["n_particles"] < 2 * s["n_fixed"] + 4:
         return f"n_particles = {s['n_particles']} leaves fewer than 4 moving particles"
     dx = (s["x_max"] - s["x_min"]) / (s["n_particles"] - 1)
+    k = d["kernel"]
+    if s["summation_masses"] and (k["self_term"] == "volume" or k["normalisation"] != "unit"):
+        return (f"summation_masses = true with [kernel] self_term = {k['self_term']!r}, "
+                f"normalisation = {k['normalisation']!r}: the lattice sum is taken for a "
+                "kernel whose self term is included or excluded and normalisation 'unit'; "
+                "drop summation_masses or use kernel.scheme = 'sph' / 'asph'")
     if s["n_fixed"]:
         return thin_wall_error("n_fixed", s["n_fixed"], dx, d["kernel"]["h"])
     return None
@@ -85,10 +95,13 @@ def build(scene):
     if s.v_left or s.v_right:
         vel[:, 0] = np.where(left, s.v_left, s.v_right)
         vel[fixed] = 0.0
+    mass = np.where(left, s.rho_left, s.rho_right) * dx
+    if s.summation_masses:
+        mass = mass / lattice_bias(scene.kernel, dx)
     arrays = {
         "position": pos,
         "velocity": vel,
-        "mass": np.where(left, s.rho_left, s.rho_right) * dx,
+        "mass": mass,
         "internal_energy": np.where(left, s.u_left, s.u_right).astype(np.float64),
         "smoothing_length": np.full(n, scene.kernel.h),
         "ids": np.arange(n, dtype=np.int64),
@@ -97,6 +110,34 @@ def build(scene):
     lo = np.array([s.x_min, 0.0, 0.0])
     hi = np.array([s.x_max, 0.0, 0.0])
     return InitialConditions(arrays, lo, hi)
+
+
+def lattice_bias(kernel, dx: float) -> float:
+    """b = rho_summation / rho of an infinite uniform 1D lattice of spacing dx.
+
+    m = rho dx, so b = dx sum_j W(|j| dx, h) (j = 0 only when the kernel keeps its
+    self term).  Constant h: h = kernel.h.  Adaptive h: the h of rho h = m eta,
+    i.e. h = eta dx / b, solved with b by fixed-point iteration (it converges in a
+    few steps: b is within a per cent of 1 for eta >= 1).
+    """
+    from psph.kernels import get_kernel
+
+    self_term = {"auto": None, "include": True, "exclude": False}[kernel.self_term]
+    spec = get_kernel(kernel.type, 1, kernel.cutoff, kernel.normalisation, self_term)
+    reach = int(np.ceil(spec.support * max(kernel.h, 4.0 * kernel.eta * dx) / dx)) + 2
+    j = np.arange(-reach, reach + 1, dtype=np.float64)
+    if not spec.self_term:
+        j = j[j != 0]
+    r = np.abs(j) * dx
+    if kernel.smoothing != "adaptive":
+        return float(dx * np.sum(spec.w(r, kernel.h)))
+    b = 1.0
+    for _ in range(200):
+        new = float(dx * np.sum(spec.w(r, kernel.eta * dx / b)))
+        if abs(new - b) <= 1e-15 * new:
+            break
+        b = new
+    return new
 
 
 def initial_density(setup, position):
