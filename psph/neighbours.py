@@ -16,6 +16,7 @@ from __future__ import annotations
 
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -28,12 +29,12 @@ MAX_CELLS = 2**26
 
 
 class GridTooLarge(ValueError):
-    """The cell grid of this cutoff over these positions would not fit in memory."""
+    """The cell grid of this cell size over these positions would not fit in memory."""
 
-    def __init__(self, cells: float, extent: float, cutoff: float):
-        self.cells, self.extent, self.cutoff = cells, extent, cutoff
-        super().__init__(f"a cutoff of {cutoff:g} over particles spread across {extent:g} "
-                         f"needs {cells:.3g} grid cells (limit {MAX_CELLS})")
+    def __init__(self, cells: float, extent: float, cell_size: float):
+        self.cells, self.extent, self.cell_size = cells, extent, cell_size
+        super().__init__(f"cells of size {cell_size:g} over particles spread across "
+                         f"{extent:g} number {cells:.3g} (limit {MAX_CELLS})")
 
 
 @dataclass
@@ -52,10 +53,13 @@ class CellGrid:
         Cells per axis in this rank's block.
     lo : (3,) int64 array
         Global cell coordinates of the block's first cell.
-    offsets : (m, 3) int64 array
-        Neighbour-cell offsets that can hold a particle within the cutoff.
     cell_size : float
     cutoff : float
+    dim : int
+    offsets : (m, 3) int64 array
+        Neighbour-cell offsets that can hold a particle within the cutoff (computed
+        when first asked for: with cells much smaller than the cutoff, as adaptive h
+        makes them, only the loops that walk the whole cutoff need them).
     """
 
     order: np.ndarray
@@ -63,14 +67,19 @@ class CellGrid:
     cell_coord: np.ndarray
     dims: np.ndarray
     lo: np.ndarray
-    offsets: np.ndarray
     cell_size: float
     cutoff: float
+    dim: int
+
+    @cached_property
+    def offsets(self) -> np.ndarray:
+        return neighbour_offsets(self.dim, self.cutoff / self.cell_size)
 
 
-def neighbour_offsets(dim: int, k: int) -> np.ndarray:
+def neighbour_offsets(dim: int, k: float) -> np.ndarray:
     """Cell offsets (dz, dy, dx order) whose nearest points lie within k cells."""
-    rng = range(-k, k + 1)
+    n = int(np.ceil(k))
+    rng = range(-n, n + 1)
     out = []
     for oz in (rng if dim >= 3 else [0]):
         for oy in (rng if dim >= 2 else [0]):
@@ -82,7 +91,7 @@ def neighbour_offsets(dim: int, k: int) -> np.ndarray:
 
 
 def build_cell_grid(position: np.ndarray, ids: np.ndarray, cutoff: float, dim: int,
-                    cells_per_cutoff: int = 1) -> CellGrid:
+                    cells_per_cutoff: int = 1, cell_size: float | None = None) -> CellGrid:
     """Sort points into the global grid of cells of size cutoff / cells_per_cutoff.
 
     Parameters
@@ -95,11 +104,16 @@ def build_cell_grid(position: np.ndarray, ids: np.ndarray, cutoff: float, dim: i
     dim : int
         Axes beyond ``dim`` are ignored (one cell layer).
     cells_per_cutoff : int, default 1
+    cell_size : float, optional
+        Cells of this size instead (adaptive h: a typical support, the loops walking
+        each target's own reach); it must be the same on every rank.
     """
     if not cutoff > 0:
         raise ValueError(f"cutoff must be positive, got {cutoff}")
-    k = int(cells_per_cutoff)
-    cell_size = cutoff / k
+    if cell_size is None:
+        cell_size = cutoff / int(cells_per_cutoff)
+    elif not cell_size > 0:
+        raise ValueError(f"cell_size must be positive, got {cell_size}")
     n = position.shape[0]
     coord = np.zeros((n, 3), dtype=np.int64)
     if n:
@@ -107,7 +121,7 @@ def build_cell_grid(position: np.ndarray, ids: np.ndarray, cutoff: float, dim: i
         span = cells.max(axis=0) - cells.min(axis=0) + 1.0
         if float(np.prod(span)) > max(MAX_CELLS, 8 * n):
             extent = float(np.max(np.ptp(position[:, :dim], axis=0)))
-            raise GridTooLarge(float(np.prod(span)), extent, cutoff)
+            raise GridTooLarge(float(np.prod(span)), extent, cell_size)
         coord[:, :dim] = cells.astype(np.int64)
     lo = coord.min(axis=0) if n else np.zeros(3, np.int64)
     dims = (coord.max(axis=0) - lo + 1) if n else np.ones(3, np.int64)
@@ -119,7 +133,7 @@ def build_cell_grid(position: np.ndarray, ids: np.ndarray, cutoff: float, dim: i
     cell_start = np.zeros(ncell + 1, dtype=np.int64)
     np.cumsum(counts, out=cell_start[1:])
     return CellGrid(order, cell_start, np.ascontiguousarray(rel[order]), dims.astype(np.int64),
-                    lo.astype(np.int64), neighbour_offsets(dim, k), cell_size, float(cutoff))
+                    lo.astype(np.int64), float(cell_size), float(cutoff), int(dim))
 
 
 @njit(cache=True)
@@ -283,3 +297,191 @@ def neighbours_within(i, radius, pos, cell_coord, cell_start, dims, runs, cand_r
         state[2] = cz
     return select_within(pos[i, 0], pos[i, 1], pos[i, 2], radius * radius, state[3], cand_row,
                          cand_pos, rows, dist2)
+
+
+# -- walks whose reach varies per target (adaptive h) -----------------------------------
+#
+# With adaptive h the cells are sized by a typical support, not by the largest one, and each
+# target walks the cells its own radius reaches.  The candidates come in ascending sorted
+# row, i.e. by global cell (z, y, x) and then id, whatever the reach: a longer walk only adds
+# rows, and the rows within a radius keep their relative order.  That order is a function of
+# the global cell coordinates and ids only, so sums over it agree on any rank count.
+
+#: a walk selects rows within radius * SELECT_MARGIN: the kernels test q^2 = r^2 / h^2 <
+#: support^2, which can hold one rounding beyond r^2 < (support h)^2; the few extra rows
+#: at the edge have W = grad W = 0 and add nothing
+SELECT_MARGIN = 1.0 + 2.0 ** -30
+
+
+@njit(cache=True, error_model="numpy")
+def reach_candidates(cx, cy, cz, reach, pos, cell_start, dims, cand_row, cand_pos):
+    """Every row of the cells within ``reach`` cells of cell (cx, cy, cz), ascending.
+
+    A cell at offset o is walked when its nearest point can lie within ``reach``
+    cells: sum_a max(|o_a| - 1, 0)^2 < reach^2 (for a whole reach k the offsets of
+    :func:`neighbour_offsets`).  Returns nc; ``cand_row[:nc]``, ``cand_pos[:, :nc]``
+    as in :func:`cell_candidates`.
+    """
+    nx = dims[0]
+    ny = dims[1]
+    nz = dims[2]
+    k = int(np.ceil(reach))
+    r2 = reach * reach
+    nc = 0
+    for z in range(max(cz - k, 0), min(cz + k, nz - 1) + 1):
+        gz = max(abs(z - cz) - 1, 0)
+        rz = r2 - gz * gz
+        if not rz > 0.0:
+            continue
+        for y in range(max(cy - k, 0), min(cy + k, ny - 1) + 1):
+            gy = max(abs(y - cy) - 1, 0)
+            rem = rz - gy * gy
+            if not rem > 0.0:
+                continue
+            # the widest x offset whose gap (|ox| - 1)^2 stays below rem
+            w = 1
+            while w < k and w * w < rem:
+                w += 1
+            x0 = max(cx - w, 0)
+            x1 = min(cx + w, nx - 1)
+            if x0 > x1:
+                continue
+            base = (z * ny + y) * nx
+            j0 = cell_start[base + x0]
+            j1 = cell_start[base + x1 + 1]
+            for j in range(j0, j1):
+                cand_row[nc] = j
+                cand_pos[0, nc] = pos[j, 0]
+                cand_pos[1, nc] = pos[j, 1]
+                cand_pos[2, nc] = pos[j, 2]
+                nc += 1
+    return nc
+
+
+@njit(cache=True)
+def reach_buffers(npart):
+    """Scratch space of a loop over targets with :func:`neighbours_reaching`.
+
+    Returns (cand_row, cand_pos, rows, dist2, state, reach): ``state`` caches the
+    cell whose candidates are loaded and their number, ``reach[0]`` their reach in cells.
+    """
+    return (np.empty(npart, dtype=np.int64), np.empty((3, npart)),
+            np.empty(npart, dtype=np.int64), np.empty(npart),
+            np.array([-1, -1, -1, 0], dtype=np.int64), np.zeros(1))
+
+
+@njit(inline="always")
+def neighbours_reaching(i, radius, cell_size, pos, cell_coord, cell_start, dims, cand_row,
+                        cand_pos, rows, dist2, state, reach):
+    """Rows within ``radius`` of sorted row i, ascending: ``rows[:m]``, ``dist2[:m]``.
+
+    The cells walked are those ``radius`` reaches from i's cell; the candidates are
+    rebuilt only when i's cell differs from the last target's or needs a longer reach
+    than the loaded one (a longer list is a superset in the same order, so the rows
+    selected do not depend on which targets came before).
+    """
+    cx = cell_coord[i, 0]
+    cy = cell_coord[i, 1]
+    cz = cell_coord[i, 2]
+    need = radius / cell_size
+    if cx != state[0] or cy != state[1] or cz != state[2] or need > reach[0]:
+        state[3] = reach_candidates(cx, cy, cz, need, pos, cell_start, dims, cand_row,
+                                    cand_pos)
+        state[0] = cx
+        state[1] = cy
+        state[2] = cz
+        reach[0] = need
+    return select_within(pos[i, 0], pos[i, 1], pos[i, 2], radius * radius, state[3], cand_row,
+                         cand_pos, rows, dist2)
+
+
+@njit(cache=True, error_model="numpy")
+def scatter_neighbours(target_of_row, radius, cell_size, pos, cell_coord, cell_start, dims):
+    """The pairs a target's own walk misses: rows j whose larger radius reaches it.
+
+    For each target t (``target_of_row[b] = t`` for its sorted row b, -1 for rows that
+    are not targets) the rows a with radius_b <= r_ab < radius_a, i.e. r^2 >= radius_b^2
+    and r^2 < radius_a^2 with the expressions of :func:`select_within`, so that
+    a target's walk within radius_b and this list together are exactly the rows with
+    r_ab < max(radius_a, radius_b), each once.  Returns CSR arrays (start, rows, dist2):
+    target t's rows are rows[start[t]:start[t + 1]], ascending.
+    """
+    npart = pos.shape[0]
+    ntarget = 0
+    rmin = np.inf
+    for b in range(npart):
+        if target_of_row[b] >= 0:
+            ntarget = max(ntarget, target_of_row[b] + 1)
+            rmin = min(rmin, radius[b])
+    cand_row, cand_pos, rows, dist2, state, reach = reach_buffers(npart)
+    cap = 1024
+    pt = np.empty(cap, dtype=np.int64)
+    pa = np.empty(cap, dtype=np.int64)
+    pd = np.empty(cap)
+    n = 0
+    for a in range(npart):
+        if not radius[a] > rmin:
+            continue   # no target's radius is smaller: a reaches nobody beyond their own
+        m = neighbours_reaching(a, radius[a], cell_size, pos, cell_coord, cell_start, dims,
+                                cand_row, cand_pos, rows, dist2, state, reach)
+        for k in range(m):
+            b = rows[k]
+            t = target_of_row[b]
+            if t < 0:
+                continue
+            rb = radius[b]
+            if dist2[k] < rb * rb:
+                continue   # b's own walk finds a
+            if n == cap:
+                cap *= 2
+                pt2 = np.empty(cap, dtype=np.int64)
+                pa2 = np.empty(cap, dtype=np.int64)
+                pd2 = np.empty(cap)
+                pt2[:n] = pt[:n]
+                pa2[:n] = pa[:n]
+                pd2[:n] = pd[:n]
+                pt = pt2
+                pa = pa2
+                pd = pd2
+            pt[n] = t
+            pa[n] = a
+            pd[n] = dist2[k]
+            n += 1
+    # a stable counting sort by target: a ascends within each target, as walked
+    start = np.zeros(ntarget + 1, dtype=np.int64)
+    for e in range(n):
+        start[pt[e] + 1] += 1
+    for t in range(ntarget):
+        start[t + 1] += start[t]
+    fill = start[:ntarget].copy()
+    out_rows = np.empty(n, dtype=np.int64)
+    out_d2 = np.empty(n)
+    for e in range(n):
+        t = pt[e]
+        out_rows[fill[t]] = pa[e]
+        out_d2[fill[t]] = pd[e]
+        fill[t] += 1
+    return start, out_rows, out_d2
+
+
+@njit(inline="always")
+def merge_scatter(m, rows, dist2, lo, hi, sc_rows, sc_d2):
+    """Merge the ascending ``sc_rows[lo:hi]`` into the ascending ``rows[:m]`` in place.
+
+    Returns the new length; the two lists hold different rows, and the buffers
+    (one per row of the set) have room for both.
+    """
+    k = m + (hi - lo) - 1
+    a = m - 1
+    b = hi - 1
+    while b >= lo:
+        if a >= 0 and rows[a] > sc_rows[b]:
+            rows[k] = rows[a]
+            dist2[k] = dist2[a]
+            a -= 1
+        else:
+            rows[k] = sc_rows[b]
+            dist2[k] = sc_d2[b]
+            b -= 1
+        k -= 1
+    return m + (hi - lo)

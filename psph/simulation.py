@@ -24,11 +24,12 @@ import numpy as np
 from psph import integrate
 from psph.blocksteps import FIELDS as BLOCK_FIELDS, BlockClock
 from psph.kernels import get_kernel
-from psph.neighbours import GridTooLarge, build_cell_grid
+from psph.neighbours import MAX_CELLS, GridTooLarge, build_cell_grid
 from psph.particles import ParticleStore
 from psph.physics.asph import FORMS as ADAPTIVE_FORMS, GRAD_H, NOT_CONVERGED, OUTGREW, \
     SYMMETRISED
 from psph.physics.asph import (density_symmetrised, hydro_forces_variable_h, omega_grad_h,
+                               symmetric_pairs,
                                solve_smoothing_lengths)
 from psph.physics.capped import cap_radii2, density_capped, hydro_forces_capped
 from psph.physics.density import density_sum, volume_self_term
@@ -53,6 +54,14 @@ SELF_SHARE_MAX = 0.9
 H_HEADROOM = 1.25
 WIDEN_FACTOR = 2.0
 WIDEN_MAX = 6
+
+#: adaptive h: the grid's cells are this fraction of the median support (each particle
+#: walks the cells its own support reaches, so cells of the largest support, whose
+#: walk holds every particle when a few have grown large, are avoided)
+ADAPTIVE_CELL = 1.0
+#: quarter octaves: the median support is rounded up to 2^(k/4) (a histogram of
+#: these bins summed over the ranks, so every rank gets the same cells)
+CELL_BINS_PER_OCTAVE = 4
 
 
 class SimulationError(RuntimeError):
@@ -145,7 +154,8 @@ class PassContext:
 
     ``targets`` are the sorted rows of the owned particles, in sorted order;
     ``perm`` maps them back: ``store[f][perm] = values_in_target_order``.
-    ``order`` sorts an owned-then-ghosts array into the grid's order.
+    ``order`` sorts an owned-then-ghosts array into the grid's order; ``offsets``
+    (the cells a walk of the whole cutoff visits) come from ``grid`` when asked for.
     """
 
     kernel: object
@@ -159,7 +169,11 @@ class PassContext:
     cell_coord: np.ndarray
     cell_start: np.ndarray
     dims: np.ndarray
-    offsets: np.ndarray
+    grid: object
+
+    @property
+    def offsets(self) -> np.ndarray:
+        return self.grid.offsets
 
 
 class Simulation:
@@ -314,13 +328,14 @@ class Simulation:
             # the search must reach the largest support: h_max of the last solve (global)
             self.cutoff = self.domain.max(
                 k.support * float(np.max(s["smoothing_length"])) if s.n else 0.0) * H_HEADROOM
+            self.cell_size = self._adaptive_cell_size()
         for widen in range(WIDEN_MAX + 1):
             ghosts, grid, srt, where, perm = self._neighbour_set(owned)
             if not ph.adaptive:
                 break
             solved = solve_smoothing_lengths(
                 where[perm], srt["position"], srt["mass"], srt["smoothing_length"],
-                grid.cell_coord, grid.cell_start, grid.dims, grid.offsets, k.code, k.dim,
+                grid.cell_coord, grid.cell_start, grid.dims, grid.cell_size, k.code, k.dim,
                 k.norm, k.support, self.cutoff, ph.eta, ph.h_tolerance, ph.h_iterations)
             status = solved[4]
             if not self.domain.max(float(np.any(status == OUTGREW))):
@@ -333,6 +348,7 @@ class Simulation:
             active = self.block.activate(self, srt, grid, where, active, self.cutoff)
             perm = perm[active[perm]]
         targets = where[perm]
+        pairs = None
         if ph.adaptive:
             if np.any(status == NOT_CONVERGED):
                 self._h_failure(solved, perm, NOT_CONVERGED)
@@ -341,9 +357,14 @@ class Simulation:
             h_ghosts = self.domain.ghost_update({"h": s["smoothing_length"]})["h"]
             srt["smoothing_length"] = np.ascontiguousarray(
                 np.concatenate((s["smoothing_length"], h_ghosts))[grid.order])
+        if ph.general_loop:
+            # the rows whose larger support reaches a target: for the density and forces
+            pairs = symmetric_pairs(targets, srt["position"], srt["smoothing_length"],
+                                    k.support, grid.cell_size, grid.cell_coord,
+                                    grid.cell_start, grid.dims)
         ctx = PassContext(k, targets, perm, grid.order, srt["position"], srt["velocity"],
                           srt["mass"], srt["smoothing_length"], grid.cell_coord,
-                          grid.cell_start, grid.dims, grid.offsets)
+                          grid.cell_start, grid.dims, grid)
 
         self.hydro.count("density")
         if ph.neighbour_cap:
@@ -363,8 +384,8 @@ class Simulation:
         else:
             rho = density_symmetrised(targets, srt["position"], srt["mass"],
                                       srt["smoothing_length"], grid.cell_coord, grid.cell_start,
-                                      grid.dims, grid.offsets, k.code, k.dim, k.norm, k.support,
-                                      self.cutoff)
+                                      grid.dims, grid.cell_size, k.code, k.dim, k.norm,
+                                      k.support, pairs)
         if ph.volume_self_term:
             h_t = srt["smoothing_length"][targets]
             rho = volume_self_term(rho, srt["mass"][targets], h_t, self.dim)
@@ -403,10 +424,10 @@ class Simulation:
             acc_t, dudt_t, vsig, divv = hydro_forces_variable_h(
                 targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
                 rho_s, p_s, c_s, omega_s, grid.cell_coord, grid.cell_start, grid.dims,
-                grid.offsets, k.code, k.dim, k.norm, k.support, self.cutoff,
+                grid.cell_size, k.code, k.dim, k.norm, k.support,
                 ph.adaptive_form if ph.adaptive else SYMMETRISED, ph.av, ph.alpha, ph.beta,
                 ph.xi, ph.av_switch, sorted_field("av_alpha") if ph.av_switch else None,
-                ph.conduction, sorted_field("u") if ph.conduction > 0 else None)
+                ph.conduction, sorted_field("u") if ph.conduction > 0 else None, pairs)
             if ph.cullen_dehnen:
                 self._cullen_dehnen(targets, perm, srt, grid, rho_s, c_s,
                                     sorted_field("div_v"))
@@ -469,8 +490,8 @@ class Simulation:
         k = ph.kernel
         grad, r_sign, vsig = cullen_dehnen_sums(
             targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
-            rho_s, c_s, div_prev, grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
-            k.code, k.dim, k.norm, k.support, self.cutoff)
+            rho_s, c_s, div_prev, grid.cell_coord, grid.cell_start, grid.dims, grid.cell_size,
+            k.code, k.dim, k.norm, k.support)
         div_new = grad[:, 0] + grad[:, 4] + grad[:, 8]
         s["av_alpha"][perm] = cullen_dehnen_alpha(
             s["av_alpha"][perm], div_new, s["div_v"][perm], grad, r_sign, vsig,
@@ -509,7 +530,8 @@ class Simulation:
         ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned}
         try:
             grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
-                                   self.physics.cells_per_cutoff)
+                                   self.physics.cells_per_cutoff,
+                                   self.cell_size if self.physics.adaptive else None)
         except GridTooLarge as exc:
             spacing = exc.extent / max(s.n, 1) ** (1.0 / self.dim)
             raise SimulationError(
@@ -521,6 +543,38 @@ class Simulation:
         where = inv[: s.n]
         perm = np.argsort(where, kind="stable")
         return ghosts, grid, srt, where, perm
+
+    def _adaptive_cell_size(self) -> float:
+        """The cell size of adaptive h's grid: ADAPTIVE_CELL times the median support.
+
+        The median of all particles' supports k h (the last solve's h), rounded up to
+        a quarter octave, comes from a histogram summed over the ranks, so every rank
+        gets the same cells whatever the decomposition; cells are made larger when
+        the whole set (its bounding box, over all ranks) would need more than 8 per
+        particle (at least 2^20, at most MAX_CELLS).
+        """
+        s = self.store
+        support = self.physics.kernel.support * s["smoothing_length"]
+        nb = 2 * 128 * CELL_BINS_PER_OCTAVE   # supports of 2^-128 .. 2^128
+        if s.n:
+            b = np.floor(np.log2(support) * CELL_BINS_PER_OCTAVE) + nb // 2
+            counts = np.bincount(np.clip(b, 0, nb - 1).astype(np.int64), minlength=nb)
+            lo = s["position"][:, :self.dim].min(axis=0)
+            hi = s["position"][:, :self.dim].max(axis=0)
+        else:
+            counts = np.zeros(nb)
+            lo = np.full(self.dim, np.inf)
+            hi = np.full(self.dim, -np.inf)
+        total = self.domain.sum(counts)
+        ext = self.domain.min_each(np.concatenate((lo, -hi)))
+        cum = np.cumsum(total)
+        med = int(np.searchsorted(cum, 0.5 * cum[-1]))
+        cell = ADAPTIVE_CELL * 2.0 ** ((med + 1 - nb // 2) / CELL_BINS_PER_OCTAVE)
+        span = -ext[self.dim:] - ext[:self.dim] + 2.0 * self.cutoff
+        budget = min(MAX_CELLS, max(8.0 * cum[-1], 2.0 ** 20))
+        while float(np.prod(np.floor(span / cell) + 2.0)) > budget:
+            cell *= 2.0
+        return cell
 
     def _h_failure(self, solved, perm, what) -> None:
         """Stop the run naming the first particle whose h solve ended with ``what``."""

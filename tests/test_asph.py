@@ -43,29 +43,32 @@ def tiled_lattice(dim, n, jitter=0.0, seed=1):
     return p3, np.full(len(p3), dx ** dim), central
 
 
-def solve_on(pos, mass, central, kernel, h0, eta, cutoff):
+def solve_on(pos, mass, central, kernel, h0, eta, cutoff, cells=1):
+    """The solve for the rows ``central`` on a grid of cells cutoff / cells."""
     ids = np.arange(len(pos))
-    grid = build_cell_grid(pos, ids, cutoff, kernel.dim)
+    grid = build_cell_grid(pos, ids, cutoff, kernel.dim, cell_size=cutoff / cells)
     inv = np.empty_like(grid.order)
     inv[grid.order] = np.arange(grid.order.size)
     targets = np.sort(inv[central])
     h = np.full(len(pos), h0)
     out = solve_smoothing_lengths(targets, pos[grid.order], mass[grid.order], h, grid.cell_coord,
-                                  grid.cell_start, grid.dims, grid.offsets, kernel.code,
+                                  grid.cell_start, grid.dims, grid.cell_size, kernel.code,
                                   kernel.dim, kernel.norm, kernel.support, cutoff, eta, TOL, 100)
     return out, grid, targets
 
 
 @pytest.mark.parametrize("dim, n", [(1, 40), (2, 16), (3, 8)])
 @pytest.mark.parametrize("name", ["cubic", "quintic", "wendland_c2", "wendland_c4"])
-def test_h_solve_holds_rho_h_d_equal_m_eta_d_on_a_jittered_lattice(dim, n, name):
-    # given a jittered lattice (unit density, spacing dx) and a guess 30 % off eta dx
+@pytest.mark.parametrize("cells", [1, 5])
+def test_h_solve_holds_rho_h_d_equal_m_eta_d_on_a_jittered_lattice(dim, n, name, cells):
+    # given a jittered lattice (unit density, spacing dx) and a guess 30 % off eta dx,
+    # on cells of the search radius or of a fifth of it (each particle walking its own)
     k = get_kernel(name, dim)
     eta = 1.2
     pos, mass, central = tiled_lattice(dim, n, jitter=0.3)
     dx = 1.0 / n
     (h, rho, drho, nngb, status, iters), _, _ = solve_on(
-        pos, mass, central, k, 1.3 * eta * dx, eta, 2.0 * k.support * eta * dx)
+        pos, mass, central, k, 1.3 * eta * dx, eta, 2.0 * k.support * eta * dx, cells)
     # then every particle converged, and rho h^d = m eta^d to the tolerance (d * TOL)
     assert np.all(status == CONVERGED)
     assert np.max(np.abs(rho * h**dim / (mass[0] * eta**dim) - 1.0)) < dim * TOL
@@ -120,16 +123,17 @@ def random_gas(n=250, dim=3, seed=7):
     return pos, vel, h, mass, rho, pres, cs, omega
 
 
-def cell_forces(gas, k, form, av):
+def cell_forces(gas, k, form, av, cells=1):
+    """The force loop on cells of the largest support / ``cells``."""
     pos, vel, h, mass, rho, pres, cs, omega = gas
     cutoff = k.support * h.max()
-    grid = build_cell_grid(pos, np.arange(len(pos)), cutoff, k.dim)
+    grid = build_cell_grid(pos, np.arange(len(pos)), cutoff, k.dim, cell_size=cutoff / cells)
     o = grid.order
     targets = np.arange(len(pos))
     acc, dudt, *_ = hydro_forces_variable_h(
         targets, pos[o], vel[o], mass[o], h[o], rho[o], pres[o], cs[o], omega[o],
-        grid.cell_coord, grid.cell_start, grid.dims, grid.offsets, k.code, k.dim, k.norm,
-        k.support, cutoff, form, av, 1.0, 2.0, 0.1)
+        grid.cell_coord, grid.cell_start, grid.dims, grid.cell_size, k.code, k.dim, k.norm,
+        k.support, form, av, 1.0, 2.0, 0.1)
     return o, acc, dudt
 
 
@@ -153,11 +157,14 @@ def test_random_h_conserves_momentum_and_energy_pair_by_pair(form, av):
 
 
 @pytest.mark.parametrize("form", [SYMMETRISED, GRAD_H])
-def test_variable_h_forces_and_density_agree_with_their_brute_force_twins(form):
+@pytest.mark.parametrize("cells", [1, 4])
+def test_variable_h_forces_and_density_agree_with_their_brute_force_twins(form, cells):
+    # on cells of the largest support, and of a quarter of it (h varies by 2: the
+    # pairs a particle's own walk misses come from its larger neighbours' walks)
     gas = random_gas(n=200, seed=3)
     pos, vel, h, mass, rho, pres, cs, omega = gas
     k = get_kernel("cubic", 3)
-    o, acc, dudt = cell_forces(gas, k, form, MONAGHAN)
+    o, acc, dudt = cell_forces(gas, k, form, MONAGHAN, cells)
     acc_b, dudt_b = hydro_forces_variable_h_brute(
         o, pos, vel, mass, h, rho, pres, cs, omega, k.code, 3, k.norm, k.support, form,
         MONAGHAN, 1.0, 2.0, 0.1)
@@ -165,12 +172,61 @@ def test_variable_h_forces_and_density_agree_with_their_brute_force_twins(form):
     assert np.abs(acc - acc_b).max() < 1e-12 * scale
     assert np.abs(dudt - dudt_b).max() < 1e-12 * np.abs(dudt).max()
     cutoff = k.support * h.max()
-    grid = build_cell_grid(pos, np.arange(len(pos)), cutoff, 3)
+    grid = build_cell_grid(pos, np.arange(len(pos)), cutoff, 3, cell_size=cutoff / cells)
     rho_c = density_symmetrised(np.arange(len(pos)), pos[o], mass[o], h[o], grid.cell_coord,
-                                grid.cell_start, grid.dims, grid.offsets, k.code, 3, k.norm,
-                                k.support, cutoff)
+                                grid.cell_start, grid.dims, grid.cell_size, k.code, 3, k.norm,
+                                k.support)
     rho_b = density_symmetrised_brute(o, pos, mass, h, k.code, 3, k.norm, k.support)
     assert np.allclose(rho_c, rho_b, rtol=1e-13, atol=0)
+
+
+@pytest.mark.parametrize("form", [SYMMETRISED, GRAD_H])
+def test_loops_agree_with_their_twins_when_h_varies_20_fold(form):
+    # given a 2D gas whose h spans a factor 20 (log-uniform, as at a thinned free
+    # front), on cells of the median support as the simulation makes them
+    from psph.physics.asph import cullen_dehnen_sums, symmetric_pairs
+
+    rng = np.random.default_rng(11)
+    n = 300
+    gas = list(random_gas(n=n, dim=2, seed=13))
+    gas[2] = 0.02 * np.exp(rng.uniform(0.0, np.log(20.0), n))
+    pos, vel, h, mass, rho, pres, cs, omega = gas
+    k = get_kernel("cubic", 2)
+    cutoff = k.support * h.max()
+    grid = build_cell_grid(pos, np.arange(n), cutoff, 2, cell_size=k.support * np.median(h))
+    o = grid.order
+    targets = np.arange(n)
+    pairs = symmetric_pairs(targets, pos[o], h[o], k.support, grid.cell_size, grid.cell_coord,
+                            grid.cell_start, grid.dims)
+    # then pairs a particle's own support misses are found (and the loops need them)
+    assert pairs[2].size > 0.1 * n
+    acc, dudt, *_ = hydro_forces_variable_h(
+        targets, pos[o], vel[o], mass[o], h[o], rho[o], pres[o], cs[o], omega[o],
+        grid.cell_coord, grid.cell_start, grid.dims, grid.cell_size, k.code, 2, k.norm,
+        k.support, form, MONAGHAN, 1.0, 2.0, 0.1, pairs=pairs)
+    acc_b, dudt_b = hydro_forces_variable_h_brute(
+        o, pos, vel, mass, h, rho, pres, cs, omega, k.code, 2, k.norm, k.support, form,
+        MONAGHAN, 1.0, 2.0, 0.1)
+    assert np.abs(acc - acc_b).max() < 1e-12 * np.abs(acc).max()
+    assert np.abs(dudt - dudt_b).max() < 1e-12 * np.abs(dudt).max()
+    rho_c = density_symmetrised(targets, pos[o], mass[o], h[o], grid.cell_coord,
+                                grid.cell_start, grid.dims, grid.cell_size, k.code, 2, k.norm,
+                                k.support, pairs)
+    rho_b = density_symmetrised_brute(o, pos, mass, h, k.code, 2, k.norm, k.support)
+    assert np.allclose(rho_c, rho_b, rtol=1e-13, atol=0)
+    # and the Cullen-Dehnen sums (a gather) on these cells equal those on one cell
+    # holding everything (sorted rows = particles, every row a candidate)
+    div_prev = rng.normal(size=n)
+    one = build_cell_grid(pos, np.arange(n), cutoff, 2, cell_size=1e3 * cutoff)
+    assert np.array_equal(one.order, targets)
+    fine = cullen_dehnen_sums(targets, pos[o], vel[o], mass[o], h[o], rho[o], cs[o],
+                              div_prev[o], grid.cell_coord, grid.cell_start, grid.dims,
+                              grid.cell_size, k.code, 2, k.norm, k.support)
+    coarse = cullen_dehnen_sums(targets, pos, vel, mass, h, rho, cs, div_prev,
+                                one.cell_coord, one.cell_start, one.dims, one.cell_size,
+                                k.code, 2, k.norm, k.support)
+    for f, c in zip(fine, coarse):
+        assert np.allclose(f, c[o], rtol=1e-12, atol=1e-12 * np.abs(c).max())
 
 
 def test_equal_h_makes_the_two_forms_and_the_constant_h_loop_agree():

@@ -48,8 +48,8 @@ def test_switch_and_conduction_conserve_momentum_and_energy_pair_by_pair(form):
     o = grid.order
     acc, dudt, vsig, divv = hydro_forces_variable_h(
         np.arange(len(pos)), pos[o], vel[o], mass[o], h[o], rho[o], pres[o], cs[o], omega[o],
-        grid.cell_coord, grid.cell_start, grid.dims, grid.offsets, k.code, 3, k.norm,
-        k.support, cutoff, form, MONAGHAN, 1.0, 2.0, 0.1, True, alpha[o], 1.0, u[o])
+        grid.cell_coord, grid.cell_start, grid.dims, grid.cell_size, k.code, 3, k.norm,
+        k.support, form, MONAGHAN, 1.0, 2.0, 0.1, True, alpha[o], 1.0, u[o])
     m, v = mass[o], vel[o]
     dp = np.sum(m[:, None] * acc, axis=0)
     assert np.all(np.abs(dp) < 1e-14 * np.sum(m[:, None] * np.abs(acc), axis=0))
@@ -59,8 +59,8 @@ def test_switch_and_conduction_conserve_momentum_and_energy_pair_by_pair(form):
     # the conduction alone conserves energy too, and moves heat from hot to cold
     _, dudt0, _, _ = hydro_forces_variable_h(
         np.arange(len(pos)), pos[o], vel[o], mass[o], h[o], rho[o], pres[o], cs[o], omega[o],
-        grid.cell_coord, grid.cell_start, grid.dims, grid.offsets, k.code, 3, k.norm,
-        k.support, cutoff, form, MONAGHAN, 1.0, 2.0, 0.1, True, alpha[o], 0.0, u[o])
+        grid.cell_coord, grid.cell_start, grid.dims, grid.cell_size, k.code, 3, k.norm,
+        k.support, form, MONAGHAN, 1.0, 2.0, 0.1, True, alpha[o], 0.0, u[o])
     heat = m * (dudt - dudt0)
     assert abs(heat.sum()) < 1e-14 * np.abs(heat).sum()
     assert np.corrcoef(heat, u[o])[0, 1] < 0

@@ -48,9 +48,15 @@ and artificial conduction (Price 2008),
 
 antisymmetric in i, j, so energy stays conserved pair by pair.
 
-Every loop gathers over the target's own neighbours in the grid's order, as
-the constant-h loops do, so the results do not depend on the rank layout.
-Each has an O(N^2) twin (``*_brute``) for the tests.
+The neighbour search scales with each particle's own support: the grid's
+cells are sized by a typical support (the same on every rank), a target walks
+the cells its own radius reaches (:func:`psph.neighbours.neighbours_reaching`),
+and the symmetric loops add the rows whose larger support reaches it
+(:func:`symmetric_pairs`), so a few particles with a large h (a thinned free
+front) no longer make every particle scan the whole set.  Every sum runs over
+its rows in ascending sorted row, i.e. by global cell and then id, so the
+results do not depend on the rank layout.  Each loop has an O(N^2) twin
+(``*_brute``) for the tests.
 """
 from __future__ import annotations
 
@@ -58,7 +64,8 @@ import numpy as np
 from numba import njit
 
 from psph.kernels import kernel_f, kernel_w
-from psph.neighbours import neighbours_within, walk_buffers
+from psph.neighbours import (SELECT_MARGIN, merge_scatter, neighbours_reaching, reach_buffers,
+                             scatter_neighbours)
 from psph.physics.hydro import MONAGHAN, NO_VISCOSITY, PRESSURE_MULTIPLIED
 
 #: status of one particle's solve
@@ -93,7 +100,10 @@ def _sums(code, dim, i, h, norm, support, m, rows, dist2, mass):
 def _solve_one(code, dim, i, h0, hcap, mi, eta_d, norm, support, tol, maxiter, m, rows, dist2,
                mass):
     """Safeguarded Newton for f(h) = rho(h) - m (eta/h)^d; returns
-    (h, rho, drho/dh, neighbours, status, iterations)."""
+    (h, rho, drho/dh, neighbours, status, iterations, capped).
+
+    ``capped``: h0 or an iterate reached ``hcap`` (the iteration then depends on it)."""
+    capped = h0 >= hcap
     h = min(h0, hcap)
     lo = 0.0
     hi = np.inf
@@ -113,6 +123,8 @@ def _solve_one(code, dim, i, h0, hcap, mi, eta_d, norm, support, tol, maxiter, m
         else:
             hi = h
         new = h - f / fp if fp > 0.0 else -1.0
+        if new >= hcap:
+            capped = True
         if new > 0.0 and new < hcap and abs(new - h) <= tol * h:
             h = new            # a Newton step below tolerance (it may touch the bracket)
             status = CONVERGED
@@ -121,6 +133,7 @@ def _solve_one(code, dim, i, h0, hcap, mi, eta_d, norm, support, tol, maxiter, m
             # Newton left the bracket (or no slope): bisect, or grow until bracketed
             new = 0.5 * (lo + hi) if hi < np.inf else 2.0 * h
         if new >= hcap:
+            capped = True
             if h >= hcap and f < 0.0:
                 status = OUTGREW
                 break
@@ -131,19 +144,29 @@ def _solve_one(code, dim, i, h0, hcap, mi, eta_d, norm, support, tol, maxiter, m
             break
         h = new
     rho, drho, cnt = _sums(code, dim, i, h, norm, support, m, rows, dist2, mass)
-    return h, rho, drho, cnt, status, it
+    return h, rho, drho, cnt, status, it, capped
+
+
+#: the solve first walks this factor beyond a particle's support at its starting h
+#: (h changes little within a step); one whose iteration reaches that walks twice as far
+#: and solves again, up to the cutoff
+SOLVE_REACH = 1.25
 
 
 @njit(cache=True, error_model="numpy")
-def solve_smoothing_lengths(targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
+def solve_smoothing_lengths(targets, pos, mass, h, cell_coord, cell_start, dims, cell_size,
                             code, dim, norm, support, cutoff, eta, tol, maxiter):
     """h_i, rho_i from rho_i h_i^d = m_i eta^d for the sorted rows ``targets``.
 
     ``h`` holds the starting guesses (the previous step's h); ``cutoff`` is the
-    grid's cell size, the reach of the neighbour search, so h is capped at
-    cutoff / support.  Returns, in target order, h, rho, drho/dh (eq. A23),
-    the neighbour count (inside support h_i, self excluded), the status
-    (CONVERGED, OUTGREW, NOT_CONVERGED) and the iterations taken.
+    reach of the neighbour search (the ghost margin), so h is capped at
+    cutoff / support.  Each target walks SOLVE_REACH times its starting support
+    and solves with h capped there; a solve that reaches that cap is redone from
+    the start with twice the reach (the cutoff at most), so every accepted
+    iteration is the one the cap cutoff / support gives.  Returns, in target
+    order, h, rho, drho/dh (eq. A23), the neighbour count (inside support h_i,
+    self excluded), the status (CONVERGED, OUTGREW, NOT_CONVERGED) and the
+    iterations taken (of the accepted solve).
     """
     n = targets.size
     h_out = np.empty(n)
@@ -152,16 +175,24 @@ def solve_smoothing_lengths(targets, pos, mass, h, cell_coord, cell_start, dims,
     nngb = np.zeros(n, dtype=np.int64)
     status = np.zeros(n, dtype=np.int64)
     iters = np.zeros(n, dtype=np.int64)
-    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
+    cand_row, cand_pos, rows, dist2, state, reach = reach_buffers(pos.shape[0])
     eta_d = eta ** dim
     hcap = cutoff / support
     for t in range(n):
         i = targets[t]
-        m = neighbours_within(i, cutoff, pos, cell_coord, cell_start, dims, runs, cand_row,
-                              cand_pos, rows, dist2, state)
-        h_out[t], rho[t], drho[t], nngb[t], status[t], iters[t] = _solve_one(
-            code, dim, i, h[i], hcap, mass[i], eta_d, norm, support, tol, maxiter, m, rows,
-            dist2, mass)
+        walk = SOLVE_REACH * support * h[i]
+        while True:
+            last = not walk < cutoff
+            cap = hcap if last else walk / support
+            m = neighbours_reaching(i, (cutoff if last else walk) * SELECT_MARGIN, cell_size,
+                                    pos, cell_coord, cell_start, dims, cand_row, cand_pos,
+                                    rows, dist2, state, reach)
+            h_out[t], rho[t], drho[t], nngb[t], status[t], iters[t], capped = _solve_one(
+                code, dim, i, h[i], cap, mass[i], eta_d, norm, support, tol, maxiter, m,
+                rows, dist2, mass)
+            if last or not capped:
+                break
+            walk *= 2.0
     return h_out, rho, drho, nngb, status, iters
 
 
@@ -190,7 +221,7 @@ def solve_smoothing_lengths_brute(targets, pos, mass, h, code, dim, norm, suppor
                 rows[m] = j
                 dist2[m] = r2
                 m += 1
-        h_out[t], rho[t], drho[t], _, status[t], _ = _solve_one(
+        h_out[t], rho[t], drho[t], _, status[t], _, _ = _solve_one(
             code, dim, i, h[i], cutoff / support, mass[i], eta ** dim, norm, support, tol,
             maxiter, m, rows, dist2, mass)
     return h_out, rho, drho, status
@@ -207,20 +238,48 @@ def _sym_density_row(code, dim, i, hi, h, norm, support, m, rows, dist2, mass):
     return acc
 
 
-@njit(cache=True, error_model="numpy")
-def density_symmetrised(targets, pos, mass, h, cell_coord, cell_start, dims, offsets, code,
-                        dim, norm, support, cutoff):
+def symmetric_pairs(targets, pos, h, support, cell_size, cell_coord, cell_start, dims):
+    """What the symmetric loops need beyond each target's own walk (A19/A22 pairs).
+
+    Those loops sum over the rows j with r_ij < max(support h_i, support h_j): a
+    target walks its own radius support h_i, and this adds the rows whose larger
+    support reaches it (:func:`psph.neighbours.scatter_neighbours`).  Returns
+    (radius, start, rows, dist2): every sorted row's search radius and, per
+    target, its extra rows (CSR, ascending).  Computed once per evaluation, for
+    the density and the force loops.
+    """
+    radius = support * h * SELECT_MARGIN
+    target_of_row = np.full(pos.shape[0], -1, dtype=np.int64)
+    target_of_row[targets] = np.arange(targets.size)
+    start, rows, dist2 = scatter_neighbours(target_of_row, radius, cell_size, pos, cell_coord,
+                                            cell_start, dims)
+    return radius, start, rows, dist2
+
+
+def density_symmetrised(targets, pos, mass, h, cell_coord, cell_start, dims, cell_size, code,
+                        dim, norm, support, pairs=None):
     """rho_i = sum_j m_j (W(r_ij, h_i) + W(r_ij, h_j)) / 2 (eq. A10 with A19), self included.
 
-    ``cutoff`` (the grid's cell size) must reach support max(h_i, h_j) for every pair.
+    ``pairs``: :func:`symmetric_pairs` of this set (computed when not given).
     """
+    if pairs is None:
+        pairs = symmetric_pairs(targets, pos, h, support, cell_size, cell_coord, cell_start,
+                                dims)
+    return _density_symmetrised(targets, pos, mass, h, cell_coord, cell_start, dims, cell_size,
+                                code, dim, norm, support, *pairs)
+
+
+@njit(cache=True, error_model="numpy")
+def _density_symmetrised(targets, pos, mass, h, cell_coord, cell_start, dims, cell_size, code,
+                         dim, norm, support, radius, sc_start, sc_rows, sc_d2):
     n = targets.size
     rho = np.empty(n)
-    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
+    cand_row, cand_pos, rows, dist2, state, reach = reach_buffers(pos.shape[0])
     for t in range(n):
         i = targets[t]
-        m = neighbours_within(i, cutoff, pos, cell_coord, cell_start, dims, runs, cand_row,
-                              cand_pos, rows, dist2, state)
+        m = neighbours_reaching(i, radius[i], cell_size, pos, cell_coord, cell_start, dims,
+                                cand_row, cand_pos, rows, dist2, state, reach)
+        m = merge_scatter(m, rows, dist2, sc_start[t], sc_start[t + 1], sc_rows, sc_d2)
         rho[t] = _sym_density_row(code, dim, i, h[i], h, norm, support, m, rows, dist2, mass)
     return rho
 
@@ -340,9 +399,9 @@ def _p_over_rho2(pres, rho, omega, form):
 
 
 def hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, cell_coord,
-                            cell_start, dims, offsets, code, dim, norm, support, cutoff, form,
+                            cell_start, dims, cell_size, code, dim, norm, support, form,
                             av, alpha, beta, xi, switch=False, alpha_p=None, alpha_u=0.0,
-                            u=None):
+                            u=None, pairs=None):
     """Accelerations, du/dt, signal speeds and div v with per-particle h (A19 or A22 form).
 
     ``omega`` is read by the grad-h form only.  The signal speed is
@@ -350,30 +409,36 @@ def hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, ce
     (with ``switch``, alpha_i and (beta / alpha) alpha_i).  ``alpha_p`` (per-particle
     alpha, with ``switch``) and ``u`` (with ``alpha_u`` > 0) are sorted-row arrays.
     div v_i = -(1/rho_i) sum_j m_j v_ij . grad_i W(h_i) is the fourth value returned.
+    ``pairs``: :func:`symmetric_pairs` of this set (computed when not given).
     """
+    if pairs is None:
+        pairs = symmetric_pairs(targets, pos, h, support, cell_size, cell_coord, cell_start,
+                                dims)
     return _hydro_forces_variable_h(
         targets, pos, vel, mass, h, rho, pres, cs, omega, cell_coord, cell_start, dims,
-        offsets, code, dim, norm, support, cutoff, form, av, alpha, beta, xi, bool(switch),
+        cell_size, code, dim, norm, support, form, av, alpha, beta, xi, bool(switch),
         np.zeros(1) if alpha_p is None else alpha_p, float(alpha_u),
-        np.zeros(1) if u is None else u)
+        np.zeros(1) if u is None else u, *pairs)
 
 
 @njit(cache=True, error_model="numpy")
 def _hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, cell_coord,
-                             cell_start, dims, offsets, code, dim, norm, support, cutoff, form,
-                             av, alpha, beta, xi, switch, alpha_p, alpha_u, u):
+                             cell_start, dims, cell_size, code, dim, norm, support, form,
+                             av, alpha, beta, xi, switch, alpha_p, alpha_u, u, radius,
+                             sc_start, sc_rows, sc_d2):
     n = targets.size
     acc = np.zeros((n, 3))
     dudt = np.zeros(n)
     vsig = np.zeros(n)
     divv = np.zeros(n)
     p_r = _p_over_rho2(pres, rho, omega, form)
-    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
+    cand_row, cand_pos, rows, dist2, state, reach = reach_buffers(pos.shape[0])
     out = np.empty(6)
     for t in range(n):
         i = targets[t]
-        m = neighbours_within(i, cutoff, pos, cell_coord, cell_start, dims, runs, cand_row,
-                              cand_pos, rows, dist2, state)
+        m = neighbours_reaching(i, radius[i], cell_size, pos, cell_coord, cell_start, dims,
+                                cand_row, cand_pos, rows, dist2, state, reach)
+        m = merge_scatter(m, rows, dist2, sc_start[t], sc_start[t + 1], sc_rows, sc_d2)
         _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, support, av,
                    alpha, beta, xi, m, rows, dist2, out, switch, alpha_p, alpha_u, u, pres)
         acc[t, 0] = out[0]
@@ -435,24 +500,25 @@ def omega_grad_h(h, rho, drho_dh, dim):
 
 @njit(cache=True, error_model="numpy")
 def cullen_dehnen_sums(targets, pos, vel, mass, h, rho, cs, div_prev, cell_coord, cell_start,
-                       dims, offsets, code, dim, norm, support, cutoff):
+                       dims, cell_size, code, dim, norm, support):
     """What the Cullen & Dehnen (2010) switch needs of each target's neighbours.
 
     Returns, in target order, the velocity gradient
     V_ab = -(1/rho_i) sum_j m_j (v_i - v_j)_a grad_b W(r_ij, h_i) (row-major, its trace
     is div v_i), R_i = (1/rho_i) sum_j sign(div v_j) m_j W(r_ij, h_i) with the
     neighbours' div v of the previous evaluation (``div_prev``, sorted rows), and the
-    signal speed max_j [(c_i + c_j)/2 - min(0, v_ij . x_ij / r_ij)].
+    signal speed max_j [(c_i + c_j)/2 - min(0, v_ij . x_ij / r_ij)], each over the
+    rows within the target's own support (a gather).
     """
     n = targets.size
     grad = np.zeros((n, 9))
     r_out = np.zeros(n)
     vs_out = np.zeros(n)
-    runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
+    cand_row, cand_pos, rows, dist2, state, reach = reach_buffers(pos.shape[0])
     for t in range(n):
         i = targets[t]
-        m = neighbours_within(i, cutoff, pos, cell_coord, cell_start, dims, runs, cand_row,
-                              cand_pos, rows, dist2, state)
+        m = neighbours_reaching(i, support * h[i] * SELECT_MARGIN, cell_size, pos, cell_coord,
+                                cell_start, dims, cand_row, cand_pos, rows, dist2, state, reach)
         hi = h[i]
         g = np.zeros(9)
         rr = 0.0
