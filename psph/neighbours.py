@@ -396,15 +396,17 @@ def neighbours_reaching(i, radius, cell_size, pos, cell_coord, cell_start, dims,
 
 
 @njit(cache=True, error_model="numpy")
-def scatter_neighbours(target_of_row, radius, cell_size, pos, cell_coord, cell_start, dims):
-    """The pairs a target's own walk misses: rows j whose larger radius reaches it.
+def scatter_neighbours(target_of_row, radius, walk, cell_size, pos, cell_coord, cell_start, dims):
+    """The pairs a target's own walk misses: rows whose larger radius reaches it.
 
-    For each target t (``target_of_row[b] = t`` for its sorted row b, -1 for rows that
-    are not targets) the rows a with radius_b <= r_ab < radius_a, i.e. r^2 >= radius_b^2
-    and r^2 < radius_a^2 with the expressions of :func:`select_within`, so that
-    a target's walk within radius_b and this list together are exactly the rows with
-    r_ab < max(radius_a, radius_b), each once.  Returns CSR arrays (start, rows, dist2):
-    target t's rows are rows[start[t]:start[t + 1]], ascending.
+    Target t (``target_of_row[b] = t`` for its sorted row b, -1 for rows that are not
+    targets) walks ``walk[b]``; this finds the rows a with walk_b <= r_ab < radius_a
+    (r^2 >= walk_b^2 and r^2 < radius_a^2 with the expressions of
+    :func:`select_within`), so that with walk_b >= radius_b the target's walk and
+    this list together hold every row with r_ab < max(radius_a, radius_b), each once.
+    Only rows whose radius exceeds the shortest walk are walked here.  Returns CSR
+    arrays (start, rows, dist2): target t's rows are rows[start[t]:start[t + 1]],
+    ascending.
     """
     npart = pos.shape[0]
     ntarget = 0
@@ -412,7 +414,7 @@ def scatter_neighbours(target_of_row, radius, cell_size, pos, cell_coord, cell_s
     for b in range(npart):
         if target_of_row[b] >= 0:
             ntarget = max(ntarget, target_of_row[b] + 1)
-            rmin = min(rmin, radius[b])
+            rmin = min(rmin, walk[b])
     cand_row, cand_pos, rows, dist2, state, reach = reach_buffers(npart)
     cap = 1024
     pt = np.empty(cap, dtype=np.int64)
@@ -421,7 +423,7 @@ def scatter_neighbours(target_of_row, radius, cell_size, pos, cell_coord, cell_s
     n = 0
     for a in range(npart):
         if not radius[a] > rmin:
-            continue   # no target's radius is smaller: a reaches nobody beyond their own
+            continue   # every target's walk reaches as far: a reaches nobody beyond it
         m = neighbours_reaching(a, radius[a], cell_size, pos, cell_coord, cell_start, dims,
                                 cand_row, cand_pos, rows, dist2, state, reach)
         for k in range(m):
@@ -429,8 +431,8 @@ def scatter_neighbours(target_of_row, radius, cell_size, pos, cell_coord, cell_s
             t = target_of_row[b]
             if t < 0:
                 continue
-            rb = radius[b]
-            if dist2[k] < rb * rb:
+            wb = walk[b]
+            if dist2[k] < wb * wb:
                 continue   # b's own walk finds a
             if n == cap:
                 cap *= 2
@@ -485,3 +487,46 @@ def merge_scatter(m, rows, dist2, lo, hi, sc_rows, sc_d2):
             b -= 1
         k -= 1
     return m + (hi - lo)
+
+
+#: support_histogram's bins span supports of 2^-HISTOGRAM_OCTAVES .. 2^HISTOGRAM_OCTAVES
+HISTOGRAM_OCTAVES = 128
+
+
+@njit(cache=True, error_model="numpy")
+def support_histogram(h, pos, support, dim, per_octave):
+    """Counts of the supports ``support * h`` in bins of 1/per_octave octave, and extremes.
+
+    Bin b holds supports in [2^(b/p - O), 2^((b + 1)/p - O)) (p = per_octave, O =
+    HISTOGRAM_OCTAVES; outliers in the end bins).  ``extremes`` is (-max support,
+    min x, -max x, min y, -max y, ...) over the first ``dim`` axes, for one
+    element-wise minimum over the ranks (+inf where there are no particles).
+    """
+    nb = 2 * HISTOGRAM_OCTAVES * per_octave
+    counts = np.zeros(nb)
+    ext = np.full(1 + 2 * dim, np.inf)
+    for i in range(h.size):
+        s = support * h[i]
+        b = int(min(max(np.floor(np.log2(s) * per_octave) + nb // 2, 0.0), nb - 1.0)) \
+            if s > 0.0 else 0
+        counts[b] += 1.0
+        ext[0] = min(ext[0], -s)
+        for a in range(dim):
+            ext[1 + 2 * a] = min(ext[1 + 2 * a], pos[i, a])
+            ext[2 + 2 * a] = min(ext[2 + 2 * a], -pos[i, a])
+    return counts, ext
+
+
+@njit(cache=True)
+def median_bin_edge(counts, per_octave):
+    """The upper edge of the bin of :func:`support_histogram` that holds the median."""
+    nb = counts.size
+    total = 0.0
+    for b in range(nb):
+        total += counts[b]
+    acc = 0.0
+    for b in range(nb):
+        acc += counts[b]
+        if acc >= 0.5 * total:
+            return 2.0 ** ((b + 1 - nb // 2) / per_octave)
+    return 2.0 ** ((nb // 2) / per_octave)

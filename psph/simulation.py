@@ -24,7 +24,8 @@ import numpy as np
 from psph import integrate
 from psph.blocksteps import FIELDS as BLOCK_FIELDS, BlockClock
 from psph.kernels import get_kernel
-from psph.neighbours import MAX_CELLS, GridTooLarge, build_cell_grid
+from psph.neighbours import (MAX_CELLS, GridTooLarge, build_cell_grid, median_bin_edge,
+                             support_histogram)
 from psph.particles import ParticleStore
 from psph.physics.asph import FORMS as ADAPTIVE_FORMS, GRAD_H, NOT_CONVERGED, OUTGREW, \
     SYMMETRISED
@@ -326,9 +327,7 @@ class Simulation:
             if active is not None:
                 raise SimulationError("adaptive h does not run with block time steps")
             # the search must reach the largest support: h_max of the last solve (global)
-            self.cutoff = self.domain.max(
-                k.support * float(np.max(s["smoothing_length"])) if s.n else 0.0) * H_HEADROOM
-            self.cell_size = self._adaptive_cell_size()
+            self._adaptive_reach()
         for widen in range(WIDEN_MAX + 1):
             ghosts, grid, srt, where, perm = self._neighbour_set(owned)
             if not ph.adaptive:
@@ -544,37 +543,30 @@ class Simulation:
         perm = np.argsort(where, kind="stable")
         return ghosts, grid, srt, where, perm
 
-    def _adaptive_cell_size(self) -> float:
-        """The cell size of adaptive h's grid: ADAPTIVE_CELL times the median support.
+    def _adaptive_reach(self) -> None:
+        """``self.cutoff`` and ``self.cell_size`` of adaptive h, from the last solve's h.
 
-        The median of all particles' supports k h (the last solve's h), rounded up to
-        a quarter octave, comes from a histogram summed over the ranks, so every rank
-        gets the same cells whatever the decomposition; cells are made larger when
-        the whole set (its bounding box, over all ranks) would need more than 8 per
-        particle (at least 2^20, at most MAX_CELLS).
+        The cutoff (the ghost margin and the solve's cap) is H_HEADROOM times the
+        largest support.  The cells are ADAPTIVE_CELL times the median of all the
+        particles' supports k h, rounded up to a quarter octave: a histogram summed
+        over the ranks, so every rank gets the same cells whatever the
+        decomposition.  They are made larger where the whole set (its bounding box,
+        over all ranks) would need more than 8 cells per particle (at least 2^20, at
+        most MAX_CELLS).
         """
         s = self.store
-        support = self.physics.kernel.support * s["smoothing_length"]
-        nb = 2 * 128 * CELL_BINS_PER_OCTAVE   # supports of 2^-128 .. 2^128
-        if s.n:
-            b = np.floor(np.log2(support) * CELL_BINS_PER_OCTAVE) + nb // 2
-            counts = np.bincount(np.clip(b, 0, nb - 1).astype(np.int64), minlength=nb)
-            lo = s["position"][:, :self.dim].min(axis=0)
-            hi = s["position"][:, :self.dim].max(axis=0)
-        else:
-            counts = np.zeros(nb)
-            lo = np.full(self.dim, np.inf)
-            hi = np.full(self.dim, -np.inf)
+        support = self.physics.kernel.support
+        counts, extremes = support_histogram(s["smoothing_length"], s["position"], support,
+                                             self.dim, CELL_BINS_PER_OCTAVE)
         total = self.domain.sum(counts)
-        ext = self.domain.min_each(np.concatenate((lo, -hi)))
-        cum = np.cumsum(total)
-        med = int(np.searchsorted(cum, 0.5 * cum[-1]))
-        cell = ADAPTIVE_CELL * 2.0 ** ((med + 1 - nb // 2) / CELL_BINS_PER_OCTAVE)
-        span = -ext[self.dim:] - ext[:self.dim] + 2.0 * self.cutoff
-        budget = min(MAX_CELLS, max(8.0 * cum[-1], 2.0 ** 20))
+        ext = self.domain.min_each(extremes)  # -max support, min and -max of each axis
+        self.cutoff = max(-ext[0], 0.0) * H_HEADROOM
+        cell = ADAPTIVE_CELL * median_bin_edge(total, CELL_BINS_PER_OCTAVE)
+        span = -ext[2::2] - ext[1::2] + 2.0 * self.cutoff
+        budget = min(MAX_CELLS, max(8.0 * total.sum(), 2.0 ** 20))
         while float(np.prod(np.floor(span / cell) + 2.0)) > budget:
             cell *= 2.0
-        return cell
+        self.cell_size = cell
 
     def _h_failure(self, solved, perm, what) -> None:
         """Stop the run naming the first particle whose h solve ended with ``what``."""

@@ -241,19 +241,23 @@ def _sym_density_row(code, dim, i, hi, h, norm, support, m, rows, dist2, mass):
 def symmetric_pairs(targets, pos, h, support, cell_size, cell_coord, cell_start, dims):
     """What the symmetric loops need beyond each target's own walk (A19/A22 pairs).
 
-    Those loops sum over the rows j with r_ij < max(support h_i, support h_j): a
-    target walks its own radius support h_i, and this adds the rows whose larger
-    support reaches it (:func:`psph.neighbours.scatter_neighbours`).  Returns
-    (radius, start, rows, dist2): every sorted row's search radius and, per
-    target, its extra rows (CSR, ascending).  Computed once per evaluation, for
-    the density and the force loops.
+    Those loops sum over the rows j with r_ij < max(support h_i, support h_j).  A
+    target walks its own support, or a cell if that is longer (the walk visits
+    the cells around its own in either case), which finds every row whose support
+    is at most a cell; :func:`psph.neighbours.scatter_neighbours` adds the rows
+    with larger supports that reach beyond that walk.  The rows the walk finds
+    outside both supports have W = grad W = 0 and add nothing.  Returns (walk,
+    start, rows, dist2): every sorted row's walk radius and, per target, its extra
+    rows (CSR, ascending).  Computed once per evaluation, for the density and the
+    force loops.
     """
     radius = support * h * SELECT_MARGIN
+    walk = np.maximum(radius, cell_size)
     target_of_row = np.full(pos.shape[0], -1, dtype=np.int64)
     target_of_row[targets] = np.arange(targets.size)
-    start, rows, dist2 = scatter_neighbours(target_of_row, radius, cell_size, pos, cell_coord,
-                                            cell_start, dims)
-    return radius, start, rows, dist2
+    start, rows, dist2 = scatter_neighbours(target_of_row, radius, walk, cell_size, pos,
+                                            cell_coord, cell_start, dims)
+    return walk, start, rows, dist2
 
 
 def density_symmetrised(targets, pos, mass, h, cell_coord, cell_start, dims, cell_size, code,
@@ -271,13 +275,13 @@ def density_symmetrised(targets, pos, mass, h, cell_coord, cell_start, dims, cel
 
 @njit(cache=True, error_model="numpy")
 def _density_symmetrised(targets, pos, mass, h, cell_coord, cell_start, dims, cell_size, code,
-                         dim, norm, support, radius, sc_start, sc_rows, sc_d2):
+                         dim, norm, support, walk, sc_start, sc_rows, sc_d2):
     n = targets.size
     rho = np.empty(n)
     cand_row, cand_pos, rows, dist2, state, reach = reach_buffers(pos.shape[0])
     for t in range(n):
         i = targets[t]
-        m = neighbours_reaching(i, radius[i], cell_size, pos, cell_coord, cell_start, dims,
+        m = neighbours_reaching(i, walk[i], cell_size, pos, cell_coord, cell_start, dims,
                                 cand_row, cand_pos, rows, dist2, state, reach)
         m = merge_scatter(m, rows, dist2, sc_start[t], sc_start[t + 1], sc_rows, sc_d2)
         rho[t] = _sym_density_row(code, dim, i, h[i], h, norm, support, m, rows, dist2, mass)
@@ -424,7 +428,7 @@ def hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, ce
 @njit(cache=True, error_model="numpy")
 def _hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, cell_coord,
                              cell_start, dims, cell_size, code, dim, norm, support, form,
-                             av, alpha, beta, xi, switch, alpha_p, alpha_u, u, radius,
+                             av, alpha, beta, xi, switch, alpha_p, alpha_u, u, walk,
                              sc_start, sc_rows, sc_d2):
     n = targets.size
     acc = np.zeros((n, 3))
@@ -436,7 +440,7 @@ def _hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, c
     out = np.empty(6)
     for t in range(n):
         i = targets[t]
-        m = neighbours_reaching(i, radius[i], cell_size, pos, cell_coord, cell_start, dims,
+        m = neighbours_reaching(i, walk[i], cell_size, pos, cell_coord, cell_start, dims,
                                 cand_row, cand_pos, rows, dist2, state, reach)
         m = merge_scatter(m, rows, dist2, sc_start[t], sc_start[t + 1], sc_rows, sc_d2)
         _force_row(code, dim, form, i, pos, vel, mass, h, p_r, cs, rho, norm, support, av,
