@@ -81,6 +81,29 @@ def test_h_solve_holds_rho_h_d_equal_m_eta_d_on_a_jittered_lattice(dim, n, name,
     assert np.allclose(np.sort(hb), np.sort(h), rtol=1e-10, atol=0)
 
 
+@pytest.mark.parametrize("dim, n", [(2, 16), (3, 8)])
+def test_h_solve_that_outgrows_its_first_walk_walks_further(dim, n):
+    # given a guess 40 % below eta dx: the root lies beyond the first walk (1.25 times
+    # the support at the guess), on cells of a fifth of the search radius
+    k = get_kernel("cubic", dim)
+    eta = 1.2
+    pos, mass, central = tiled_lattice(dim, n, jitter=0.3)
+    dx = 1.0 / n
+    cutoff = 2.0 * k.support * eta * dx
+    (h, rho, _, _, status, _), _, _ = solve_on(pos, mass, central, k, 0.6 * eta * dx, eta,
+                                               cutoff, 5)
+    # then every particle converged, beyond that first walk's cap 0.75 eta dx
+    assert np.all(status == CONVERGED)
+    assert h.min() > 0.75 * eta * dx
+    assert np.max(np.abs(rho * h**dim / (mass[0] * eta**dim) - 1.0)) < dim * TOL
+    # and to the same h as the O(N^2) twin, whose cap is the search radius
+    hb, _, _, sb = solve_smoothing_lengths_brute(
+        central, pos, mass, np.full(len(pos), 0.6 * eta * dx), k.code, dim, k.norm,
+        k.support, cutoff, eta, TOL, 100)
+    assert np.all(sb == CONVERGED)
+    assert np.allclose(np.sort(hb), np.sort(h), rtol=1e-10, atol=0)
+
+
 #: |rho / rho_true - 1| on the unjittered lattice with the cubic spline, eta = 1.2
 #: (measured: 1D 1.76e-3, 2D 2.4e-4, 3D 8.3e-4; bounds 20-40 % above)
 LATTICE_DENSITY = {1: 2.2e-3, 2: 3.5e-4, 3: 1.0e-3}
