@@ -1,7 +1,9 @@
 """CPU seconds per step of a scene or of a checkpoint's state (one rank), compile excluded.
 
-    .venv/bin/python benchmarks/step_cpu.py --checkpoint runs/paper/box_asph/checkpoints/checkpoint_0000000417.h5 --steps 20
-    .venv/bin/python benchmarks/step_cpu.py --scene jobs/freeedge_box.toml --preset quick --set kernel.scheme=asph --steps 200
+    .venv/bin/python benchmarks/step_cpu.py --steps 20 \
+        --checkpoint runs/paper/box_asph/checkpoints/checkpoint_0000000417.h5
+    .venv/bin/python benchmarks/step_cpu.py --scene jobs/freeedge_box.toml --preset quick \
+        --set kernel.scheme=asph --steps 200
 
 Builds the ``Simulation`` (from the scene's setup, or from the checkpoint exactly as
 ``psph resume`` does), takes one step (numba compiles or loads its cache), then times
