@@ -20,9 +20,10 @@ import time
 import numpy as np
 
 #: the fields checked after every step (accelerations and du/dt are those that
-#: the next step's kick will use)
+#: the next step's kick will use; the signal speed and a switch's alpha set the
+#: next time step, whose minimum would drop a NaN)
 CHECKED_FIELDS = ("position", "velocity", "internal_energy", "acceleration", "du_dt",
-                  "density")
+                  "density", "signal_speed", "av_alpha")
 
 
 def non_finite_state(sim, rank: int = 0) -> str:

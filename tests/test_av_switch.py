@@ -209,3 +209,29 @@ def test_switch_and_conduction_bitwise_on_1_and_2_ranks(tmp_path, switch):
                                                "density", "smoothing_length")}
     for k in out[1]:
         assert np.array_equal(out[1][k], out[2][k]), k
+
+
+@pytest.mark.parametrize("switch", ["morris_monaghan", "cullen_dehnen"])
+def test_a_particle_without_neighbours_keeps_a_finite_alpha_and_signal_speed(switch):
+    # given the quick Sod A tube with a switch and a gas particle moved far from the
+    # rest (no neighbour: density 0, flown ballistically), evaluated twice
+    from psph.guards import non_finite_state
+    from psph.simulation import Simulation
+
+    sim = Simulation(load_scene(SOD, "quick", [f"physics.av_switch={switch}",
+                                               "physics.isolated_particles=ballistic"]))
+    s = sim.store
+    lonely = int(np.flatnonzero(~s["fixed"])[len(s["ids"]) // 2])
+    s["position"][lonely, 0] = 1000.0
+    sim.compute_forces()
+    sim.step()
+    # then it has density 0 and no neighbour, yet its alpha, alpha rate and signal speed
+    # are finite (its div v was 0 / 0 = NaN, which the time-step minimum dropped: the
+    # run went on to "time step inf"), and the step guard finds nothing
+    assert s["density"][lonely] == 0.0 and s["neighbours"][lonely] == 0
+    for name in ("av_alpha", "signal_speed"):
+        assert np.all(np.isfinite(s[name])), name
+    if s.has("av_alpha_rate"):
+        assert np.all(np.isfinite(s["av_alpha_rate"]))
+    assert non_finite_state(sim) == ""
+    assert np.isfinite(sim.dt) and sim.dt > 0

@@ -459,7 +459,8 @@ def _hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, c
         acc[t, 1] = out[1]
         acc[t, 2] = out[2]
         dudt[t] = out[3]
-        divv[t] = out[5] / rho[i]
+        # a particle with no neighbour (density 0) has no velocity divergence
+        divv[t] = out[5] / rho[i] if rho[i] > 0.0 else 0.0
         a_i = alpha_p[i] if switch else alpha
         b_i = (beta / alpha * a_i if alpha > 0.0 else 0.0) if switch else beta
         if av == NO_VISCOSITY:
@@ -569,9 +570,11 @@ def cullen_dehnen_sums(targets, pos, vel, mass, h, rho, cs, div_prev, cell_coord
                 c = 0.5 * (cs[i] + cs[j]) - min(0.0, w_ij)
                 if c > vs:
                     vs = c
+        # a particle with no neighbour (density 0): no gradient, no R (the sums are 0)
+        inv = 1.0 / rho[i] if rho[i] > 0.0 else 0.0
         for a in range(9):
-            grad[t, a] = g[a] / rho[i]
-        r_out[t] = rr / rho[i]
+            grad[t, a] = g[a] * inv
+        r_out[t] = rr * inv
         vs_out[t] = vs
     return grad, r_out, vs_out
 
