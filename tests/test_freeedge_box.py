@@ -32,6 +32,8 @@ QUICK = {
     "sph": {"drift": 1.3438e-09, "front": 15.013},
     "gasper": {"drift": 6.3958e-10, "front": 14.431},
     "gasper_paper": {"drift": 3.2450e-09, "front": 21.521},
+    "asph": {"drift": -8.3808e-10, "front": 19.866},
+    "asph_gradh": {"drift": -8.1286e-10, "front": 19.504},
 }
 #: the drift must stay within this factor of the measured one (either way): the figure
 #: is a sum of round-off-sized energy errors over 400 steps, so a bound, not bits
@@ -142,7 +144,8 @@ def test_quick_box_energy_drift_and_front(quick_runs, scheme):
     assert s["end_time"] == 2000.0 and s["e0"] == pytest.approx(1.9188e-5, rel=1e-12)
     # then the mean specific total energy drifts by the measured amount, within the factor
     ref = QUICK[scheme]
-    assert ref["drift"] / DRIFT_FACTOR <= s["drift"] <= ref["drift"] * DRIFT_FACTOR
+    lo, hi = sorted((ref["drift"] / DRIFT_FACTOR, ref["drift"] * DRIFT_FACTOR))  # either sign
+    assert lo <= s["drift"] <= hi
     # and the free front has risen to the measured height
     assert s["front_end"] == pytest.approx(ref["front"], rel=FRONT_TOLERANCE)
     assert front_history(run)["front"][0] == pytest.approx(4.8, abs=1e-12)
