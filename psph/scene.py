@@ -132,9 +132,11 @@ SCHEMA = {
                           "kernels have their own support: cubic, Wendland 2, quintic 3)"),
         "normalisation": Key(str, "unit", choices=("unit", "printed"),
                              doc="GASPHER 1D: unit integral, or eq. 8 as printed (integral 2)"),
-        "self_term": Key(str, "auto", choices=("auto", "include", "exclude", "volume"),
+        "self_term": Key(str, "auto", choices=("auto", "include", "exclude", "volume",
+                                                "shepard"),
                          doc="summation density self term; auto: excluded for GASPHER only; "
-                             "volume: GASPHER's self-consistent self term"),
+                             "volume: GASPHER's self-consistent self term; shepard: GASPHER's "
+                             "sum over the sum of the neighbours' cubic-spline volumes"),
         "cells_per_cutoff": Key(int, 1, in_range(1, 4), doc="neighbour-grid cells per cutoff"),
         "min_neighbours": Key(int, 1, non_negative,
                               doc="a particle with fewer neighbours inside its kernel support "
@@ -585,10 +587,21 @@ def _cross_checks(d: dict, source: str) -> None:
         if a not in axes:
             raise SceneError(f"{source}: [boundaries] periodic = {d['boundaries']['periodic']!r}: "
                              f"entries must be axis names among {list(axes)} for a {dim}D scene")
-    if d["kernel"]["self_term"] == "volume" and d["kernel"]["type"] != "gasper":
-        raise SceneError(f"{source}: [kernel] self_term = 'volume' is the GASPHER density "
+    st = d["kernel"]["self_term"]
+    if st in ("volume", "shepard") and d["kernel"]["type"] != "gasper":
+        raise SceneError(f"{source}: [kernel] self_term = {st!r} is a GASPHER density "
                          f"correction; kernel type {d['kernel']['type']!r} includes its self term "
                          "already (use 'auto')")
+    if st == "shepard":
+        k = d["kernel"]
+        clashes = [(k["cutoff"] < 4.0, f"cutoff = {k['cutoff']:g} (the volumes come from "
+                    "the cubic spline at 2 h, whose support is 4 h: set kernel.cutoff >= 4)"),
+                   (k["normalisation"] != "unit", "normalisation = 'printed'"),
+                   (d["time"]["block_steps"], "time.block_steps = true")]
+        for clash, what in clashes:
+            if clash:
+                raise SceneError(f"{source}: [kernel] self_term = 'shepard' with {what}: use "
+                                 "self_term = 'volume', or drop the other setting")
     if d["kernel"]["self_term"] == "volume" and d["kernel"]["normalisation"] == "printed" \
             and dim == 1:
         # the volume self term adds erf(R/h) of a unit-weight kernel; the printed 1D

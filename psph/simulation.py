@@ -71,6 +71,12 @@ class SimulationError(RuntimeError):
     """The run cannot continue (e.g. a negative internal energy); the message says why."""
 
 
+#: [kernel] self_term = "shepard": the volumes V_j come from the cubic spline at this many h
+#: (support 4 h: the cutoff must be at least 4; at 2 h the cubic's own density error on a
+#: 0.3 dx jittered lattice is below 1 % from h = dx, at h it is 4-8 %)
+SHEPARD_H = 2.0
+
+
 @dataclass
 class Physics:
     """The numbers the loops need, resolved once from the scene."""
@@ -90,6 +96,9 @@ class Physics:
     energy: float
     cells_per_cutoff: int
     volume_self_term: bool = False
+    #: [kernel] self_term = "shepard": GASPHER's sum over sum_j V_j W_ij, V_j = m_j / rho_j
+    #: of the cubic spline at the same h (one more density pass and ghost exchange)
+    shepard: bool = False
     isolated_ballistic: bool = False
     min_neighbours: int = 1
     dt_min: float = 0.0
@@ -119,7 +128,8 @@ class Physics:
     @classmethod
     def from_scene(cls, scene):
         k = scene.kernel
-        self_term = {"auto": None, "include": True, "exclude": False, "volume": False}[k.self_term]
+        self_term = {"auto": None, "include": True, "exclude": False, "volume": False,
+                     "shepard": False}[k.self_term]
         kernel = get_kernel(k.type, scene.dim, k.cutoff, k.normalisation, self_term)
         return cls(
             kernel=kernel,
@@ -137,6 +147,7 @@ class Physics:
             energy=scene.time.energy,
             cells_per_cutoff=k.cells_per_cutoff,
             volume_self_term=k.self_term == "volume",
+            shepard=k.self_term == "shepard",
             isolated_ballistic=scene.physics.isolated_particles == "ballistic",
             min_neighbours=k.min_neighbours,
             dt_min=scene.time.dt_min,
@@ -403,6 +414,8 @@ class Simulation:
         if ph.volume_self_term:
             h_t = srt["smoothing_length"][targets]
             rho = volume_self_term(rho, srt["mass"][targets], h_t, self.dim)
+        elif ph.shepard:
+            rho = self._shepard_density(rho, targets, perm, srt, grid)
         s["density"][perm] = rho
         s["neighbours"][perm] = nngb
         self._check_isolated()
@@ -530,6 +543,30 @@ class Simulation:
                               ph.kernel.support, ph.neighbour_cap)
         ghosts = self.domain.ghost_update({"cap_radius2": r2})["cap_radius2"]
         return np.ascontiguousarray(np.concatenate((r2, ghosts))[grid.order])
+
+    def _shepard_density(self, rho, targets, perm, srt, grid) -> np.ndarray:
+        """rho_i = sum_j!=i m_j W_ij / sum_j!=i V_j W_ij, V_j = m_j / rho_j of the cubic spline
+        at SHEPARD_H h: a uniform gas reads the cubic spline's density at that h whatever
+        GASPHER's own lattice sum (docs/method.md, "The Shepard self term")."""
+        from psph.kernels import get_kernel
+
+        s = self.store
+        k = self.physics.kernel
+        cub = get_kernel("cubic", self.dim)
+        rho_cubic, _ = density_sum(targets, srt["position"], srt["mass"],
+                                   SHEPARD_H * srt["smoothing_length"], grid.cell_coord,
+                                   grid.cell_start,
+                                   grid.dims, grid.offsets, cub.code, cub.dim, cub.norm,
+                                   cub.support, True)
+        volume = np.empty(s.n)
+        volume[perm] = srt["mass"][targets] / rho_cubic
+        ghosts = self.domain.ghost_update({"volume": volume})["volume"]
+        volume_s = np.ascontiguousarray(np.concatenate((volume, ghosts))[grid.order])
+        weight, _ = density_sum(targets, srt["position"], volume_s, srt["smoothing_length"],
+                                grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
+                                k.code, k.dim, k.norm, k.support, False)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(weight > 0.0, rho / weight, 0.0)
 
     def _fast_pairs(self, targets, srt, grid):
         """The fast mode's (slot of each sorted row, half-stencil offsets); its loops take

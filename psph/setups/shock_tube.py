@@ -63,7 +63,8 @@ def check(d: dict):
         return f"n_particles = {s['n_particles']} leaves fewer than 4 moving particles"
     dx = (s["x_max"] - s["x_min"]) / (s["n_particles"] - 1)
     k = d["kernel"]
-    if s["summation_masses"] and (k["self_term"] == "volume" or k["normalisation"] != "unit"):
+    if s["summation_masses"] and (k["self_term"] in ("volume", "shepard")
+                                  or k["normalisation"] != "unit"):
         return (f"summation_masses = true with [kernel] self_term = {k['self_term']!r}, "
                 f"normalisation = {k['normalisation']!r}: the lattice sum is taken for a "
                 "kernel whose self term is included or excluded and normalisation 'unit'; "

@@ -77,6 +77,24 @@ def test_neighbour_cap_is_bitwise_equal_to_the_serial_run():
 
 
 @pytest.mark.mpi
+def test_shepard_self_term_is_bitwise_equal_to_the_serial_run():
+    # given the 3D tube with GASPHER's Shepard self term (the neighbours' cubic volumes
+    # come with one more ghost exchange), when stepped on the ranks, then bitwise serial
+    from psph.decomposition.domain import MPIDomain
+
+    from psph.scene import resolve
+
+    scene = resolve({"scene": {"name": "box", "dimension": 3, "end_time": 1.0},
+                     "kernel": {"type": "gasper", "h": 0.1, "cutoff": 4.0,
+                                "self_term": "shepard"},
+                     "boundaries": {"periodic": ["x", "y", "z"]},
+                     "setup": {"kind": "lattice", "n_per_axis": 12, "jitter": 0.3,
+                               "velocity": [0.3, -0.2, 0.1]}})
+    ref = run(scene, 4)
+    assert_matches_serial(run(scene, 4, MPIDomain.for_scene(scene, world())), ref)
+
+
+@pytest.mark.mpi
 @pytest.mark.parametrize("kernel", ["gasper", "cubic"])
 def test_fast_mode_matches_the_serial_run_to_round_off(kernel):
     # given the 3D tube in the fast mode (each pair once; a pair across a cut is
