@@ -213,14 +213,26 @@ def _restore_signals(old):
         signal.signal(s, h)
 
 
-def main(argv=None) -> int:
-    if _world_size() > 1 and _world_rank() != 0:
+def main(argv=None, comm=None) -> int:
+    """``psph ARGV`` (default ``sys.argv[1:]``); returns the exit status.
+
+    ``comm`` is the communicator to run on; default ``MPI_COMM_WORLD`` under
+    mpirun, none on one rank.  One of size 1 is a serial run.  The rank tests
+    run several rank counts side by side in one mpirun job, each on a
+    sub-communicator (tests/mpirun_cli.py).
+    """
+    if comm is None:
+        size, rank = _world_size(), _world_rank()
+    else:
+        size, rank = comm.Get_size(), comm.Get_rank()
+    if size > 1 and rank != 0:
         # every rank parses the same arguments: rank 0 alone prints usage errors and --help
         with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
             args = _parser().parse_args(argv)
     else:
         args = _parser().parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)   # what a benchmark records
+    args.size, args.comm = size, comm
     old = _catch_stop_signals_early() if args.command in ("run", "resume") else {}
     try:
         return _main(args)
@@ -238,7 +250,7 @@ def _main(args) -> int:
     try:
         return _dispatch(args)
     except (SceneError, OutputError, SnapshotError, SimulationError, CheckpointError) as exc:
-        if _world_size() > 1:
+        if args.size > 1:
             _end_every_rank(exc, same_on_every_rank=isinstance(exc, SceneError))
         print(f"psph: error: {exc}", file=sys.stderr)
         return 2
@@ -250,7 +262,7 @@ def _main(args) -> int:
         print("psph: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:
-        if _world_size() > 1:
+        if args.size > 1:
             if isinstance(exc, OSError):  # a full disk, a permission: the message says it
                 _end_every_rank(exc)
             traceback.print_exc()  # not the user's to fix: keep the traceback
@@ -330,6 +342,14 @@ def _bench_tradeoff(args) -> int:
     return 0
 
 
+def _communicator(args):
+    """The communicator of a run on more than one rank: main's ``comm``, else COMM_WORLD."""
+    if args.comm is not None:
+        return args.comm
+    from mpi4py import MPI
+    return MPI.COMM_WORLD
+
+
 def _run(args) -> int:
     from psph.run import run_scene
     from psph.scene import load_scene
@@ -338,10 +358,9 @@ def _run(args) -> int:
     out = args.out or os.path.join("runs", scene.name)
     domain = None
     rank = 0
-    if _world_size() > 1:
+    if args.size > 1:
         from psph.decomposition.domain import MPIDomain
-        from mpi4py import MPI
-        domain = MPIDomain.for_scene(scene, MPI.COMM_WORLD)
+        domain = MPIDomain.for_scene(scene, _communicator(args))
         rank = domain.rank
     if rank == 0:
         print(f"psph: running {scene.name!r} ({scene.source}), kernel {scene.kernel.type}"
@@ -361,10 +380,7 @@ def _run(args) -> int:
 def _resume(args) -> int:
     from psph.run import resume_run
 
-    comm = None
-    if _world_size() > 1:
-        from mpi4py import MPI
-        comm = MPI.COMM_WORLD
+    comm = _communicator(args) if args.size > 1 else None
     from psph.run import NothingToDo
     try:
         summary = resume_run(args.target, steps=args.steps, end_time=args.end_time,

@@ -1,5 +1,9 @@
 """The quick discs (injection, accretion, ejection, merging) bitwise on 1, 2 and 3 ranks.
 
+Each test is one ``mpirun -n 3`` job (tests/mpirun_cli.py: the runs on 1 and 2
+ranks side by side, then on 3, then the stopped run and its resume), which starts
+psph once per rank instead of once per rank of every run.
+
 200 steps each; the viscous one with its spheres and merging distance set so
 that every kind of event happens within them (``BUSY``).
 
@@ -13,7 +17,7 @@ import os
 import numpy as np
 import pytest
 
-from mpirun_cli import MPIRUN, psph
+from mpirun_cli import MPIRUN, psph_phases
 from psph.io.snapshot import read_snapshot
 from psph.io.statistics import read_statistics
 
@@ -49,8 +53,13 @@ BUSY = ["--set", "boundaries.accretion_radius=0.35", "--set", "boundaries.outer_
 def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps, extra):
     base = ["run", f"jobs/{scene}.toml", "--preset", "quick", "--steps", str(steps),
             "--overwrite", *extra]
-    ref_dir = tmp_path / "p1"
-    psph(1, base + ["--out", str(ref_dir)])
+    ref_dir, half = tmp_path / "p1", tmp_path / "half"
+    # straight on 1, 2 and 3 ranks; stopped half way on 3 ranks, resumed on 2
+    psph_phases([[(1, base + ["--out", ref_dir]), (2, base + ["--out", tmp_path / "p2"])],
+                 [(3, base + ["--out", tmp_path / "p3"])],
+                 [(3, ["run", f"jobs/{scene}.toml", "--preset", "quick", "--steps",
+                       steps // 2, "--overwrite", "--out", half, *extra])],
+                 [(2, ["resume", half, "--steps", steps])]])
     ref = last_snapshot(ref_dir)
     stats = read_statistics(ref_dir / "statistics.csv")
     # the run creates particles and has a disc forming
@@ -60,13 +69,8 @@ def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps, e
         for k in ("accreted_count", "ejected_count", "merged_count"):
             assert stats[k][-1] > 0, k
     for p in (2, 3):
-        psph(p, base + ["--out", str(tmp_path / f"p{p}")])
         assert_same(ref, last_snapshot(tmp_path / f"p{p}"))
     # stopped half way on 3 ranks, resumed on 2: the straight run's bits
-    half = tmp_path / "half"
-    psph(3, ["run", f"jobs/{scene}.toml", "--preset", "quick", "--steps", str(steps // 2),
-             "--overwrite", "--out", str(half), *extra])
-    psph(2, ["resume", str(half), "--steps", str(steps)])
     assert_same(ref, last_snapshot(half))
 
 
@@ -76,6 +80,15 @@ def newest_checkpoint_counters(out):
     import h5py
 
     with h5py.File(sorted(glob.glob(os.path.join(out, "checkpoints", "*.h5")))[-1]) as f:
+        return dict(f["Counters"].attrs)
+
+
+def checkpoint_counters(out, step):
+    import h5py
+
+    from psph.io.checkpoint import checkpoint_name
+
+    with h5py.File(os.path.join(out, "checkpoints", checkpoint_name(step))) as f:
         return dict(f["Counters"].attrs)
 
 
@@ -90,19 +103,20 @@ def test_block_steps_bitwise_on_1_2_3_ranks_and_resumed_inside_a_cycle(tmp_path,
                                                                        extra, events):
     base = ["run", "jobs/disc_viscous.toml", "--preset", "quick", "--end-time", str(end),
             "--overwrite", "--set", "time.block_steps=true", *extra]
-    ref_dir = tmp_path / "p1"
-    psph(1, base + ["--out", str(ref_dir)])
+    ref_dir, half = tmp_path / "p1", tmp_path / "half"
+    # straight on 1, 2 and 3 ranks; stopped inside a cycle on 3 ranks, resumed on 2
+    psph_phases([[(1, base + ["--out", ref_dir]), (2, base + ["--out", tmp_path / "p2"])],
+                 [(3, base + ["--out", tmp_path / "p3"])],
+                 [(3, base + ["--steps", stop, "--out", half])],
+                 [(2, ["resume", half])]])
+    # the checkpoint the resume started from (kept: checkpoint.keep = 3) is inside a cycle
+    assert checkpoint_counters(half, stop)["block_tick"] != 0
     ref = last_snapshot(ref_dir)
     c = newest_checkpoint_counters(ref_dir)
     for k in events:
         assert c[k] > 0, k
     assert ref[0].time == end
     for p in (2, 3):
-        psph(p, base + ["--out", str(tmp_path / f"p{p}")])
         assert_same(ref, last_snapshot(tmp_path / f"p{p}"))
     # stopped inside a cycle on 3 ranks, resumed on 2: the straight run's bits
-    half = tmp_path / "half"
-    psph(3, base + ["--steps", str(stop), "--out", str(half)])
-    assert newest_checkpoint_counters(half)["block_tick"] != 0  # inside a cycle
-    psph(2, ["resume", str(half)])
     assert_same(ref, last_snapshot(half))
