@@ -1,4 +1,5 @@
 """Suite-wide pytest hooks."""
+import os
 
 
 def pytest_collection_modifyitems(session, config, items):
@@ -10,3 +11,16 @@ def pytest_collection_modifyitems(session, config, items):
     xdist the order changes nothing but the order of the report.
     """
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
+def pytest_configure(config):
+    """MPI ranks that wait yield their core (Open MPI's ``mpi_yield_when_idle``).
+
+    Open MPI turns this on by itself only when a job has more ranks than the machine
+    has cores.  The suite runs its 2-rank jobs beside the other xdist worker's tests,
+    so a rank that spun at full speed in a collective call would take the core its
+    partner needs; measured on the quick viscous disc, 200 steps on 2 ranks under
+    load: 16 s of CPU spinning, 8 s yielding (wall 56 s and 36 s).  Set here, every
+    mpirun that a test starts inherits it; the results are the same to the bit.
+    """
+    os.environ.setdefault("OMPI_MCA_mpi_yield_when_idle", "1")
