@@ -12,7 +12,7 @@ import os
 import numpy as np
 import pytest
 
-from mpirun_cli import MPIRUN, psph
+from mpirun_cli import MPIRUN, psph_phases
 from psph.io.snapshot import read_snapshot
 
 STATE = ("position", "velocity", "density", "internal_energy", "smoothing_length")
@@ -47,7 +47,16 @@ def test_adaptive_h_sod_3d_50_steps_bitwise_on_1_2_3_ranks_and_resumed(tmp_path,
                                                                        resume, guess):
     base = ["run", "jobs/sod_3d.toml", "--preset", "quick", "--overwrite",
             "--set", f"kernel.scheme={scheme}", *SHORT, *guess]
-    psph(1, base + ["--steps", "50", "--out", str(tmp_path / "p1")])
+    # one mpirun -n 3 job: 1 and 2 ranks side by side, then 3, then (asph) stopped half
+    # way on 3 ranks and resumed on 2
+    phases = [[(1, base + ["--steps", "50", "--out", tmp_path / "p1"]),
+               (2, base + ["--steps", "50", "--out", tmp_path / "p2"])],
+              [(3, base + ["--steps", "50", "--out", tmp_path / "p3"])]]
+    half = tmp_path / "half"
+    if resume:
+        phases += [[(3, base + ["--steps", "25", "--out", half])],
+                   [(2, ["resume", half, "--steps", "50"])]]
+    psph_phases(phases)
     ref = last_state(tmp_path / "p1")
     assert ref[0] == 50
     # h adapted (both states start at h = eta dx; the waves and the walls' edges spread it:
@@ -55,11 +64,7 @@ def test_adaptive_h_sod_3d_50_steps_bitwise_on_1_2_3_ranks_and_resumed(tmp_path,
     h = ref[2]["smoothing_length"]
     assert h.max() / h.min() > 1.2
     for p in (2, 3):
-        psph(p, base + ["--steps", "50", "--out", str(tmp_path / f"p{p}")])
         assert_same(ref, last_state(tmp_path / f"p{p}"))
     if not resume:
         return
-    half = tmp_path / "half"
-    psph(3, base + ["--steps", "25", "--out", str(half)])
-    psph(2, ["resume", str(half), "--steps", "50"])
     assert_same(ref, last_state(half))

@@ -1,6 +1,9 @@
-"""`psph run` under `mpirun -n 3` and `mpirun -n 4 --oversubscribe`: bitwise equal to 1 rank.
+"""`psph run` on 2, 3 and 4 (oversubscribed) ranks: bitwise equal to 1 rank.
 
-Launches subprocesses with a timeout (skipped where there is no mpirun):
+The quick tube: one `mpirun -n 4 --oversubscribe` job per test, which runs the
+four command lines on sub-communicators of 1, 2, 3 and 4 ranks
+(tests/mpirun_cli.py); the acceptance size: `psph run` under `mpirun -n P` for
+each P (skipped where there is no mpirun):
 jobs/sod_3d.toml, 50 steps, GASPHER and cubic spline, 1/2/3/4 ranks.  The
 default suite runs the tube's ``quick`` preset (4 200 particles, the same
 layout, walls and decomposition over 1-4 ranks, about a fifth of the time); the
@@ -10,32 +13,19 @@ machine) runs with PSPH_ACCEPTANCE=1:
     PSPH_ACCEPTANCE=1 python -m pytest tests/test_parallel_ranks.py
 """
 import os
-import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from mpirun_cli import MPIRUN, ROOT, psph, psph_phases
 from psph.io.snapshot import read_snapshot
 
-MPIRUN = shutil.which("mpirun")
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENE = os.path.join(ROOT, "jobs", "sod_3d.toml")
 STATE = ("position", "velocity", "density", "internal_energy")
 pytestmark = pytest.mark.skipif(MPIRUN is None, reason="no mpirun")
 
 
-def psph_run(nranks, out, args, timeout):
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    cmd = [sys.executable, "-m", "psph.cli", "run", SCENE, "--out", str(out), "--quiet",
-           "--overwrite", *args]
-    if nranks > 1:
-        cmd = [MPIRUN, "-n", str(nranks), "--oversubscribe"] + cmd
-    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
-                          timeout=timeout)
-    assert done.returncode == 0, done.stderr[-3000:]
+def last_snapshot(out):
     snaps = sorted(f for f in os.listdir(out) if f.startswith("snapshot_"))
     return read_snapshot(os.path.join(out, snaps[-1]))
 
@@ -62,9 +52,18 @@ def test_acceptance_sod_3d_50_steps_on_1_2_3_4_ranks(tmp_path, kernel, preset, p
     args = ["--steps", "50", "--set", f"kernel.type={kernel}"]
     if preset != "full":
         args += ["--preset", preset]
-    ref = psph_run(1, tmp_path / "p1", args, 600)
+    run = {p: (p, ["run", SCENE, "--out", tmp_path / f"p{p}", "--overwrite", *args])
+           for p in (1, 2, 3, 4)}
+    # when run on 1, 2, 3 and 4 (oversubscribed) ranks: one mpirun -n 4 job, the runs on
+    # 1 and 3 ranks side by side, then on 4, then on 2; the acceptance run as the issue
+    # states it, `psph run` under `mpirun -n P` for each P
+    if preset == "full":
+        for p, cmd in run.values():
+            psph(p, cmd)
+    else:
+        psph_phases([[run[1], run[3]], [run[4]], [run[2]]], timeout=1800)
+    ref = last_snapshot(tmp_path / "p1")
     assert ref.n_particles == particles and ref.step == 50
-    # when run on 2, 3 and 4 (oversubscribed) ranks
     for p in (2, 3, 4):
         # then every particle's state, matched by id, is bitwise the same
-        assert_bitwise_equal(ref, psph_run(p, tmp_path / f"p{p}", args, 600))
+        assert_bitwise_equal(ref, last_snapshot(tmp_path / f"p{p}"))
