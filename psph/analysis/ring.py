@@ -41,8 +41,6 @@ import math
 import os
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
-from scipy.special import gamma, gammainc, ive
 
 __all__ = [
     "ring_sigma",
@@ -57,6 +55,33 @@ __all__ = [
     "ring_l1_error",
     "ring_fit_tau",
 ]
+
+
+# scipy.optimize and scipy.special take ~0.5 s of CPU to import, and every psph
+# process imports this module (psph.setups.ring): they are imported on first use.
+def brentq(*args, **kwargs):
+    from scipy.optimize import brentq
+    return brentq(*args, **kwargs)
+
+
+def minimize_scalar(*args, **kwargs):
+    from scipy.optimize import minimize_scalar
+    return minimize_scalar(*args, **kwargs)
+
+
+def gamma(x):
+    from scipy.special import gamma
+    return gamma(x)
+
+
+def gammainc(a, x):
+    from scipy.special import gammainc
+    return gammainc(a, x)
+
+
+def ive(v, z):
+    from scipy.special import ive
+    return ive(v, z)
 
 #: default share of the peak that bounds the L1 window (ring_l1_error)
 WINDOW_FRACTION = 0.01

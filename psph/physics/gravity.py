@@ -28,7 +28,6 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.optimize import brentq
 
 from psph.physics.terms import Term
 
@@ -80,6 +79,8 @@ def roche_potential(pos, m1: float) -> np.ndarray:
 
 def lagrange_l1(m1: float) -> float:
     """x of the inner Lagrangian point L1 (between the primary at 0 and the secondary at 1)."""
+    from scipy.optimize import brentq  # on first use: 0.3 s of CPU to import, disc scenes only
+
     m2 = 1.0 - m1
 
     def ax(x):

@@ -22,7 +22,6 @@ distance beyond a rank's box.  Fixed (wall) particles never merge.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from psph.physics.terms import Term
 
@@ -36,6 +35,8 @@ def mutual_pairs(pos, h, ids, fixed, fraction, dim):
     if n < 2:
         return np.zeros((0, 2), dtype=np.int64)
     reach = fraction * float(h.max())
+    from scipy.spatial import cKDTree  # on first use: 0.2 s of CPU to import
+
     tree = cKDTree(pos[:, :dim])
     cand = tree.query_pairs(reach * (1.0 + 1e-9), output_type="ndarray")
     if not len(cand):
