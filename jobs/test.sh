@@ -28,7 +28,9 @@ if [ "$workers" != 0 ]; then
   warm_density=$!
   "${pytest[@]}" "tests/test_neighbours.py::test_cell_forces_equal_brute_force[none-cubic-3-1]"
   wait "$warm_density"
-  xdist=(-n "$workers" --dist load --maxschedchunk 1)
+  # loadgroup: a few tests at a time to whichever worker runs short, except that tests
+  # sharing a module fixture (tests/conftest.py marks them) go together to one worker
+  xdist=(-n "$workers" --dist loadgroup)
 else
   xdist=()
 fi

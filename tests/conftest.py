@@ -1,6 +1,8 @@
 """Suite-wide pytest hooks."""
 import os
 
+import pytest
+
 
 def pytest_collection_modifyitems(session, config, items):
     """Long runs (marked ``slow``) first, the rest after, each group in collection order.
@@ -8,9 +10,32 @@ def pytest_collection_modifyitems(session, config, items):
     jobs/test.sh runs the suite on two pytest-xdist workers: a long run that starts
     last leaves the other worker idle until it ends, while long runs started first
     are shared out and the short tests fill the gaps (longest first).  Without
-    xdist the order changes nothing but the order of the report.
+    xdist the order changes nothing but the order of the report.  Tests that share
+    a fixture wider than one test are grouped onto one worker (below).
     """
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    for item in items:
+        shared = _shared_fixtures(item)
+        if shared:
+            item.add_marker(pytest.mark.xdist_group("+".join(shared)))
+
+
+def _shared_fixtures(item):
+    """The fixtures wider than one test (module, class, session) that a test file defines.
+
+    jobs/test.sh deals tests out with ``--dist loadgroup``: tests marked with one
+    ``xdist_group`` go to one worker.  Without it two workers would each set up the
+    same module fixture: the three 2001-particle Sod runs of tests/test_sod.py ran
+    twice (about 20 s of CPU).  Fixtures of plugins and of the root conftest (no
+    base id) are left out: tmp_path_factory is session-wide and cheap.
+    """
+    info = getattr(item, "_fixtureinfo", None)
+    names = []
+    for name in item.fixturenames:
+        defs = info.name2fixturedefs.get(name) if info is not None else None
+        if defs and defs[-1].scope != "function" and defs[-1].baseid:
+            names.append(f"{defs[-1].baseid}::{name}")
+    return sorted(names)
 
 
 def pytest_configure(config):
