@@ -25,7 +25,7 @@ def test_ring_spreads_as_lynden_bell_pringle(tmp_path):
     # 0.0479 (20 000 particles: 0.036 and 0.0469).  The bounds are the issue's; what the
     # fitted tau misses of 0.05 is mostly the sampling, and it is no wider at 10 000
     # particles than at more: seeds 1-3 give tau 0.0446-0.0479 at 10 000, 0.0452-0.0468
-    # at 14 000 (L1 0.038-0.045 and 0.038-0.043).)
+    # at 14 000 (L1 0.038-0.045 and 0.038-0.043), seeds 1-2 0.0455-0.0469 at 20 000.)
     run_scene(load_scene("jobs/ring.toml", "spread", ["setup.n=10000"]), str(tmp_path / "ring"),
               progress=False)
     snap = read_snapshot(sorted(glob.glob(os.path.join(tmp_path, "ring", "snapshot_*.h5")))[-1])
