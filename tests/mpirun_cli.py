@@ -43,6 +43,11 @@ def psph_phases(phases, timeout=600):
     side on consecutive ranks; a phase starts when the one before it has ended on
     every rank (a later run may resume an earlier one).  The job has as many ranks
     as the largest phase; ranks a phase leaves out wait without spinning.
+
+    Put a 1-rank run alone in the first phase: on a fresh clone it compiles the loops
+    and fills the Numba cache, which every later rank loads.  Runs side by side in
+    the first phase would each compile them (the ASPH rank tests: 87 s of CPU
+    instead of 28 on a fresh clone) and write the same cache files at once.
     """
     phases = [[(int(n), [str(a) for a in args]) for n, args in phase] for phase in phases]
     nranks = max(sum(n for n, _ in phase) for phase in phases)

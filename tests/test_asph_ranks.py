@@ -47,10 +47,10 @@ def test_adaptive_h_sod_3d_50_steps_bitwise_on_1_2_3_ranks_and_resumed(tmp_path,
                                                                        resume, guess):
     base = ["run", "jobs/sod_3d.toml", "--preset", "quick", "--overwrite",
             "--set", f"kernel.scheme={scheme}", *SHORT, *guess]
-    # one mpirun -n 3 job: 1 and 2 ranks side by side, then 3, then (asph) stopped half
-    # way on 3 ranks and resumed on 2
-    phases = [[(1, base + ["--steps", "50", "--out", tmp_path / "p1"]),
-               (2, base + ["--steps", "50", "--out", tmp_path / "p2"])],
+    # one mpirun -n 3 job: on 1, 2 and 3 ranks, then (asph) stopped half way on 3 ranks
+    # and resumed on 2
+    phases = [[(1, base + ["--steps", "50", "--out", tmp_path / "p1"])],
+              [(2, base + ["--steps", "50", "--out", tmp_path / "p2"])],
               [(3, base + ["--steps", "50", "--out", tmp_path / "p3"])]]
     half = tmp_path / "half"
     if resume:

@@ -1,7 +1,7 @@
 """The quick discs (injection, accretion, ejection, merging) bitwise on 1, 2 and 3 ranks.
 
-Each test is one ``mpirun -n 3`` job (tests/mpirun_cli.py: the runs on 1 and 2
-ranks side by side, then on 3, then the stopped run and its resume), which starts
+Each test is one ``mpirun -n 3`` job (tests/mpirun_cli.py: the runs on 1, 2 and
+3 ranks, then the stopped run and its resume, one after the other), which starts
 psph once per rank instead of once per rank of every run.
 
 200 steps each; the viscous one with its spheres and merging distance set so
@@ -55,7 +55,7 @@ def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps, e
             "--overwrite", *extra]
     ref_dir, half = tmp_path / "p1", tmp_path / "half"
     # straight on 1, 2 and 3 ranks; stopped half way on 3 ranks, resumed on 2
-    psph_phases([[(1, base + ["--out", ref_dir]), (2, base + ["--out", tmp_path / "p2"])],
+    psph_phases([[(1, base + ["--out", ref_dir])], [(2, base + ["--out", tmp_path / "p2"])],
                  [(3, base + ["--out", tmp_path / "p3"])],
                  [(3, ["run", f"jobs/{scene}.toml", "--preset", "quick", "--steps",
                        steps // 2, "--overwrite", "--out", half, *extra])],
@@ -105,7 +105,7 @@ def test_block_steps_bitwise_on_1_2_3_ranks_and_resumed_inside_a_cycle(tmp_path,
             "--overwrite", "--set", "time.block_steps=true", *extra]
     ref_dir, half = tmp_path / "p1", tmp_path / "half"
     # straight on 1, 2 and 3 ranks; stopped inside a cycle on 3 ranks, resumed on 2
-    psph_phases([[(1, base + ["--out", ref_dir]), (2, base + ["--out", tmp_path / "p2"])],
+    psph_phases([[(1, base + ["--out", ref_dir])], [(2, base + ["--out", tmp_path / "p2"])],
                  [(3, base + ["--out", tmp_path / "p3"])],
                  [(3, base + ["--steps", stop, "--out", half])],
                  [(2, ["resume", half])]])

@@ -54,14 +54,14 @@ def test_acceptance_sod_3d_50_steps_on_1_2_3_4_ranks(tmp_path, kernel, preset, p
         args += ["--preset", preset]
     run = {p: (p, ["run", SCENE, "--out", tmp_path / f"p{p}", "--overwrite", *args])
            for p in (1, 2, 3, 4)}
-    # when run on 1, 2, 3 and 4 (oversubscribed) ranks: one mpirun -n 4 job, the runs on
-    # 1 and 3 ranks side by side, then on 4, then on 2; the acceptance run as the issue
-    # states it, `psph run` under `mpirun -n P` for each P
+    # when run on 1, 2, 3 and 4 (oversubscribed) ranks: one mpirun -n 4 job, one run
+    # after the other; the acceptance run as the issue states it, `psph run` under
+    # `mpirun -n P` for each P
     if preset == "full":
         for p, cmd in run.values():
             psph(p, cmd)
     else:
-        psph_phases([[run[1], run[3]], [run[4]], [run[2]]], timeout=1800)
+        psph_phases([[run[p]] for p in (1, 2, 3, 4)], timeout=1800)
     ref = last_snapshot(tmp_path / "p1")
     assert ref.n_particles == particles and ref.step == 50
     for p in (2, 3, 4):
