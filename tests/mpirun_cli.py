@@ -46,8 +46,9 @@ def psph_phases(phases, timeout=600):
 
     Put a 1-rank run alone in the first phase: on a fresh clone it compiles the loops
     and fills the Numba cache, which every later rank loads.  Runs side by side in
-    the first phase would each compile them (the ASPH rank tests: 87 s of CPU
-    instead of 28 on a fresh clone) and write the same cache files at once.
+    the first phase would each compile them and write the same cache files at once
+    (the ASPH rank tests on a fresh clone: 87 s of CPU with the 1- and 2-rank runs
+    side by side, 38 s with the 1-rank run first).
     """
     phases = [[(int(n), [str(a) for a in args]) for n, args in phase] for phase in phases]
     nranks = max(sum(n for n, _ in phase) for phase in phases)
