@@ -43,5 +43,5 @@ def test_volume_self_term_solves_its_equation():
 
 
 def test_volume_self_term_is_only_for_gasper():
-    with pytest.raises(SceneError, match="self_term = 'volume' is the GASPHER density correction"):
+    with pytest.raises(SceneError, match="self_term = 'volume' is a GASPHER density correction"):
         lattice_density(1, "volume", 2.0, 50, kernel="cubic")
