@@ -97,7 +97,7 @@ class Physics:
     cells_per_cutoff: int
     volume_self_term: bool = False
     #: [kernel] self_term = "shepard": GASPHER's sum over sum_j V_j W_ij, V_j = m_j / rho_j
-    #: of the cubic spline at the same h (one more density pass and ghost exchange)
+    #: of the cubic spline at SHEPARD_H h (two more density passes and a ghost exchange)
     shepard: bool = False
     isolated_ballistic: bool = False
     min_neighbours: int = 1
