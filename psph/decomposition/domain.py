@@ -45,6 +45,16 @@ GHOST_MARGIN = 1e-9
 LAYOUTS = ("orb", "root", "single")
 
 
+def _cost(store) -> np.ndarray:
+    """Each owned particle's work: neighbours + 1, times 2^level under block steps (a
+    particle on level L is computed 2^L times a cycle: the ORB balances a whole cycle)."""
+    cost = store["neighbours"].astype(np.float64) + 1.0 if store.has("neighbours") \
+        else np.ones(store.n)
+    if store.has("time_level"):
+        cost = cost * np.ldexp(1.0, store["time_level"])
+    return cost
+
+
 class MPIDomain:
     """ORB-decomposed domain over an MPI communicator.
 
@@ -86,6 +96,10 @@ class MPIDomain:
         self._ghost_rows = None  # (send_indices, send_counts, recv_counts) of exchange 1
         self.rebalances = 0
         self.last_imbalance = 1.0
+        #: the imbalance the last decomposition achieved: a new ORB is built when the
+        #: imbalance exceeds rebalance_threshold times this (with a few particles per rank
+        #: no cut gets below the threshold, and rebuilding every step gains nothing)
+        self.achieved_imbalance = 1.0
         #: seconds in decomposition, migration and ghost exchanges (selection,
         #: packing and MPI calls), and in the MPI calls of those alone (benchmarks)
         self.comm_seconds = 0.0
@@ -149,19 +163,21 @@ class MPIDomain:
         if self.tree is None:
             self.decompose(store["position"], np.ones(store.n))
         elif self.layout != "single":
-            cost = store["neighbours"].astype(np.float64) + 1.0 if store.has("neighbours") \
-                else np.ones(store.n)
-            if store.has("time_level"):
-                # block steps: a particle on level L is computed 2^L times a cycle, so
-                # the ORB balances the work of a whole cycle
-                cost = cost * np.ldexp(1.0, store["time_level"])
-            t0 = MPI.Wtime()
-            self.last_imbalance = load_imbalance(self.comm, float(cost.sum()))
-            self.comm_seconds += MPI.Wtime() - t0
-            if self.last_imbalance > self.rebalance_threshold:
+            cost = _cost(store)
+            self.last_imbalance = self._imbalance(cost)
+            if self.last_imbalance > self.rebalance_threshold * self.achieved_imbalance:
                 self.decompose(store["position"], cost)
                 self.rebalances += 1
+                self._send_to_owners(store)
+                self.achieved_imbalance = self._imbalance(_cost(store))
+                return
         self._send_to_owners(store)
+
+    def _imbalance(self, cost) -> float:
+        t0 = MPI.Wtime()
+        out = load_imbalance(self.comm, float(cost.sum()))
+        self.comm_seconds += MPI.Wtime() - t0
+        return out
 
     def ghost_import(self, fields: dict, cutoff: float) -> dict:
         """Exchange 1: every particle and image within the cutoff of this rank's box."""
