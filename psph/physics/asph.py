@@ -76,7 +76,7 @@ from numba import njit
 from psph.kernels import kernel_f, kernel_w
 from psph.neighbours import (SELECT_MARGIN, merge_scatter, neighbours_reaching, reach_buffers,
                              scatter_neighbours)
-from psph.physics.hydro import MONAGHAN, NO_VISCOSITY, PRESSURE_MULTIPLIED
+from psph.physics.hydro import MONAGHAN, PRESSURE_MULTIPLIED, signal_speed
 
 #: status of one particle's solve
 CONVERGED, OUTGREW, NOT_CONVERGED = 0, 1, 2
@@ -463,10 +463,7 @@ def _hydro_forces_variable_h(targets, pos, vel, mass, h, rho, pres, cs, omega, c
         divv[t] = out[5] / rho[i] if rho[i] > 0.0 else 0.0
         a_i = alpha_p[i] if switch else alpha
         b_i = (beta / alpha * a_i if alpha > 0.0 else 0.0) if switch else beta
-        if av == NO_VISCOSITY:
-            vsig[t] = cs[i] + out[4]
-        else:
-            vsig[t] = cs[i] + 1.2 * (a_i * cs[i] + b_i * out[4])
+        vsig[t] = signal_speed(av, a_i, b_i, cs[i], out[4])
     return acc, dudt, vsig, divv
 
 

@@ -25,7 +25,7 @@ from numba import njit
 
 from psph.kernels import GASPHER, kernel_f, kernel_w
 from psph.neighbours import neighbours_within, walk_buffers
-from psph.physics.hydro import NO_VISCOSITY, _pair_terms
+from psph.physics.hydro import _pair_terms, signal_speed
 
 
 #: distances within this relative amount of the K-th one count as ties with it
@@ -150,8 +150,5 @@ def hydro_forces_capped(targets, pos, vel, mass, h, rho, pres, cs, r2cap, cell_c
         acc[t, 1] = ay
         acc[t, 2] = az
         dudt[t] = du
-        if av == NO_VISCOSITY:
-            vsig[t] = cs[i] + mumax
-        else:
-            vsig[t] = cs[i] + 1.2 * (alpha * cs[i] + beta * mumax)
+        vsig[t] = signal_speed(av, alpha, beta, cs[i], mumax)
     return acc, dudt, vsig

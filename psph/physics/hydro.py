@@ -34,6 +34,15 @@ AV_FORMS = {"none": NO_VISCOSITY, "monaghan": MONAGHAN, "pressure_multiplied": P
 
 
 @njit(cache=True, inline="always")
+def signal_speed(av, alpha, beta, c, mumax):
+    """The Courant signal speed of a particle: c + max|mu| without viscosity, else
+    c + 1.2 (alpha c + beta max|mu|) (Monaghan 1992); every force loop's."""
+    if av == NO_VISCOSITY:
+        return c + mumax
+    return c + 1.2 * (alpha * c + beta * mumax)
+
+
+@njit(cache=True, inline="always")
 def _pair_terms(av, alpha, beta, xi2, hi, pi_r, pj_r, ci, cj, rhoi, rhoj, vdotx, r2):
     """(momentum factor, energy factor of i, |mu|) for one pair."""
     if av == PRESSURE_MULTIPLIED:
@@ -183,10 +192,7 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
         acc[t, 1] = ay
         acc[t, 2] = az
         dudt[t] = du
-        if av == NO_VISCOSITY:
-            vsig[t] = cs[i] + mumax
-        else:
-            vsig[t] = cs[i] + 1.2 * (alpha * cs[i] + beta * mumax)
+        vsig[t] = signal_speed(av, alpha, beta, cs[i], mumax)
     return acc, dudt, vsig
 
 

@@ -31,7 +31,7 @@ from numba import njit
 
 from psph.kernels import CUBIC, GASPHER, kernel_f, kernel_w
 from psph.neighbours import cell_candidates, offset_runs, select_within
-from psph.physics.hydro import NO_VISCOSITY, _pair_terms
+from psph.physics.hydro import _pair_terms, signal_speed
 
 
 def half_offsets(offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -76,6 +76,15 @@ def _ghost_candidates(cx, cy, cz, pos, cell_start, dims, runs, slot, cand_row, c
                 cand_pos[2, nc] = pos[j, 2]
                 nc += 1
     return nc
+
+
+@njit(cache=True)
+def _once_buffers(npart, later, rest):
+    """Scratch space of the pairs-once loops: the offset runs of both halves, the
+    candidate and selection buffers, and the cached cell's state."""
+    return (offset_runs(later), offset_runs(rest), np.empty(npart, dtype=np.int64),
+            np.empty((3, npart)), np.empty(npart, dtype=np.int64), np.empty(npart),
+            np.array([-1, -1, -1, 0, 0], dtype=np.int64))
 
 
 @njit(inline="always")
@@ -128,14 +137,8 @@ def _density_once(code, dim, targets, slot, pos, mass, h, cell_coord, cell_start
     if n == 0:
         return rho, nngb
     singular = code == GASPHER and dim > 1
-    npart = pos.shape[0]
-    later_runs = offset_runs(later)
-    rest_runs = offset_runs(rest)
-    cand_row = np.empty(npart, dtype=np.int64)
-    cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
-    dist2 = np.empty(npart)
-    state = np.array([-1, -1, -1, 0, 0], dtype=np.int64)
+    later_runs, rest_runs, cand_row, cand_pos, rows, dist2, state = _once_buffers(
+        pos.shape[0], later, rest)
     hh = h[targets[0]]
     cut2 = (support * hh) * (support * hh)
     w0 = kernel_w(code, dim, 0.0, hh, norm, support) if self_term else 0.0
@@ -195,13 +198,8 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
     p_over_rho2 = np.empty(npart)
     for j in range(npart):
         p_over_rho2[j] = pres[j] / (rho[j] * rho[j])
-    later_runs = offset_runs(later)
-    rest_runs = offset_runs(rest)
-    cand_row = np.empty(npart, dtype=np.int64)
-    cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
-    dist2 = np.empty(npart)
-    state = np.array([-1, -1, -1, 0, 0], dtype=np.int64)
+    later_runs, rest_runs, cand_row, cand_pos, rows, dist2, state = _once_buffers(
+        npart, later, rest)
     hh = h[targets[0]]
     cut2 = (support * hh) * (support * hh)
     xi2 = (xi * hh) * (xi * hh)
@@ -261,9 +259,5 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
         if mu_i > mumax[t]:
             mumax[t] = mu_i
     for t in range(n):
-        c = cs[targets[t]]
-        if av == NO_VISCOSITY:
-            vsig[t] = c + mumax[t]
-        else:
-            vsig[t] = c + 1.2 * (alpha * c + beta * mumax[t])
+        vsig[t] = signal_speed(av, alpha, beta, cs[targets[t]], mumax[t])
     return acc, dudt, vsig
