@@ -214,6 +214,16 @@ def offset_runs(offsets):
     return runs[:nr].copy()
 
 
+@njit(inline="always")
+def push_candidate(j, pos, cand_row, cand_pos, nc):
+    """Append row j and its coordinates (axis first) to the candidate list; the new count."""
+    cand_row[nc] = j
+    cand_pos[0, nc] = pos[j, 0]
+    cand_pos[1, nc] = pos[j, 1]
+    cand_pos[2, nc] = pos[j, 2]
+    return nc + 1
+
+
 @njit(cache=True, error_model="numpy")
 def cell_candidates(cx, cy, cz, pos, cell_start, dims, runs, cand_row, cand_pos):
     """Every row of the neighbour cells of cell (cx, cy, cz), in the loops' order.
@@ -242,11 +252,7 @@ def cell_candidates(cx, cy, cz, pos, cell_start, dims, runs, cand_row, cand_pos)
         if nc + (j1 - j0) > cand_row.size:
             raise ValueError("neighbour candidates overflow: repeated cell offsets")
         for j in range(j0, j1):
-            cand_row[nc] = j
-            cand_pos[0, nc] = pos[j, 0]
-            cand_pos[1, nc] = pos[j, 1]
-            cand_pos[2, nc] = pos[j, 2]
-            nc += 1
+            nc = push_candidate(j, pos, cand_row, cand_pos, nc)
     return nc
 
 
@@ -357,11 +363,7 @@ def reach_candidates(cx, cy, cz, reach, pos, cell_start, dims, cand_row, cand_po
             j0 = cell_start[base + x0]
             j1 = cell_start[base + x1 + 1]
             for j in range(j0, j1):
-                cand_row[nc] = j
-                cand_pos[0, nc] = pos[j, 0]
-                cand_pos[1, nc] = pos[j, 1]
-                cand_pos[2, nc] = pos[j, 2]
-                nc += 1
+                nc = push_candidate(j, pos, cand_row, cand_pos, nc)
     return nc
 
 

@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from psph.kernels import CUBIC, GASPHER, kernel_f, kernel_w
-from psph.neighbours import cell_candidates, offset_runs, select_within
+from psph.neighbours import cell_candidates, offset_runs, push_candidate, select_within
 from psph.physics.hydro import _pair_terms, signal_speed
 
 
@@ -70,11 +70,7 @@ def _ghost_candidates(cx, cy, cz, pos, cell_start, dims, runs, slot, cand_row, c
         base = (z * dims[1] + y) * dims[0]
         for j in range(cell_start[base + x0], cell_start[base + x1 + 1]):
             if slot[j] < 0:
-                cand_row[nc] = j
-                cand_pos[0, nc] = pos[j, 0]
-                cand_pos[1, nc] = pos[j, 1]
-                cand_pos[2, nc] = pos[j, 2]
-                nc += 1
+                nc = push_candidate(j, pos, cand_row, cand_pos, nc)
     return nc
 
 
@@ -106,11 +102,7 @@ def _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slo
     nc = state[3]
     for j in range(i + 1, state[4]):
         if slot[j] >= 0:
-            cand_row[nc] = j
-            cand_pos[0, nc] = pos[j, 0]
-            cand_pos[1, nc] = pos[j, 1]
-            cand_pos[2, nc] = pos[j, 2]
-            nc += 1
+            nc = push_candidate(j, pos, cand_row, cand_pos, nc)
     return nc
 
 
