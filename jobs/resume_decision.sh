@@ -41,12 +41,16 @@ psph_set_aside() {
 }
 
 # psph_command ACTION SCENE RUN_DIR: the psph arguments for an action, in the array PSPH_CMD;
-# for restart it first moves the earlier outputs aside (psph_set_aside)
+# for restart it first moves the earlier outputs aside (psph_set_aside).  RUN_ARGS (words,
+# e.g. "--set time.block_steps=true") go to `psph run` only: a resumed run takes its scene
+# from the checkpoint.
 psph_command() {
   case $1 in
-    run) PSPH_CMD=(run "$2" --out "$3" --quiet ${PRESET:+--preset "$PRESET"}) ;;
+    # shellcheck disable=SC2206
+    run) PSPH_CMD=(run "$2" --out "$3" --quiet ${PRESET:+--preset "$PRESET"} ${RUN_ARGS:-}) ;;
     restart) psph_set_aside "$3" || return 1
-      PSPH_CMD=(run "$2" --out "$3" --quiet ${PRESET:+--preset "$PRESET"}) ;;
+      # shellcheck disable=SC2206
+      PSPH_CMD=(run "$2" --out "$3" --quiet ${PRESET:+--preset "$PRESET"} ${RUN_ARGS:-}) ;;
     resume) PSPH_CMD=(resume "$3" --quiet) ;;
     *) echo "psph_command: unknown action '$1'" >&2; return 1 ;;
   esac

@@ -19,7 +19,9 @@
 # Variables (all optional): SCENE, PRESET (a scene preset for the first segment), RUN_DIR (default runs/<scene file name>), NP (2),
 # SEGMENT (seconds, default 43200), GRACE (seconds between SIGUSR1 and SIGKILL, 600),
 # MAX_SEGMENTS (100), MPIRUN ("mpirun"), MPIRUN_ARGS, PSPH ("psph"), PSPH_ARGS (extra
-# arguments for `psph run` and `psph resume`, e.g. "--steps 100000").
+# arguments for `psph run` and `psph resume`, e.g. "--steps 100000"), RUN_ARGS (extra
+# arguments for the first segment's `psph run` only, e.g. "--set time.block_steps=true":
+# the later segments resume with the scene stored in the checkpoint).
 set -euo pipefail
 SCENE=${SCENE:-jobs/disc_viscous.toml}
 PRESET=${PRESET:-}

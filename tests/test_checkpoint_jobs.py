@@ -70,6 +70,18 @@ def bash(script):
                           capture_output=True, text=True, timeout=30)
 
 
+def test_run_args_reach_the_first_run_only(tmp_path):
+    # given RUN_ARGS with a scene override
+    env = 'RUN_ARGS="--set time.block_steps=true --set physics.alpha=0.5"; PRESET=quick; '
+    # when the job library builds the commands of a fresh run and of a resume
+    run = bash(env + 'psph_command run s.toml R; echo "${PSPH_CMD[*]}"')
+    resume = bash(env + 'psph_command resume s.toml R; echo "${PSPH_CMD[*]}"')
+    # then the run gets them after its preset, and the resume (scene from its checkpoint) not
+    assert run.stdout.strip() == ("run s.toml --out R --quiet --preset quick "
+                                  "--set time.block_steps=true --set physics.alpha=0.5"), run
+    assert resume.stdout.strip() == "resume R --quiet", resume
+
+
 def test_restart_moves_the_earlier_outputs_aside(tmp_path):
     # given a run directory with output but no complete checkpoint, and an older set-aside
     d = tmp_path / "run"
