@@ -68,8 +68,8 @@ def main(argv=None):
     p.add_argument("--fine", action="store_true", help="also 4x the particles")
     p.add_argument("--ratios", type=float, nargs="+", default=[1.0, 1.2, 1.5, 2.0, 2.5, 3.0])
     a = p.parse_args(argv)
-    kernels = [("cubic", "unit", "auto"), ("gaussian", "unit", "auto"), ("gasper", "unit", "auto"),
-               ("gasper", "printed", "auto"), ("gasper", "unit", "volume")]
+    kernels = [("cubic", "unit", "auto"), ("gaussian", "unit", "auto"), ("gasper", "unit", "exclude"),
+               ("gasper", "printed", "exclude"), ("gasper", "unit", "volume")]
     rows = study(a.scene, a.ratios, kernels)
     if a.fine:
         rows += study(a.scene, a.ratios, kernels, factor=4)

@@ -21,7 +21,7 @@ from psph.simulation import Simulation
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 N_PER_AXIS = {1: 400, 2: 48, 3: 20}
-VARIANTS = [("cubic", "auto"), ("gaussian", "auto"), ("gasper", "auto"), ("gasper", "volume")]
+VARIANTS = [("cubic", "auto"), ("gaussian", "auto"), ("gasper", "exclude"), ("gasper", "volume")]
 
 
 def measure(dim, kernel, self_term, ratio, jitter=0.3, cutoff=3.0):

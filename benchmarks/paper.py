@@ -9,7 +9,9 @@ into ``runs/paper/<test>_<scheme>[_quick]/``, unless that directory already hold
 finished run of the same resolved scene (``--rerun`` runs it again).  A scheme is only
 a name passed to the scene: any scheme ``psph.scene.SCHEMES`` accepts runs here, and
 ``<scheme>+mm``, ``+cd``, ``+conduction`` add the Morris-Monaghan or Cullen-Dehnen
-viscosity switch or artificial conduction (alpha_u = 1), e.g. ``sph+mm+conduction``.
+viscosity switch or artificial conduction (alpha_u = 1), e.g. ``sph+mm+conduction``;
+``gasper+volume`` is GASPHER with the volume self term instead of its default Shepard
+density.
 
 - Shock tubes (jobs/sod_a.toml and jobs/sod_b.toml: paper B1's two Sod variants;
   jobs/blast.toml: B2's blast wave), the paper's layout (2001 particles, h = dx):
@@ -88,11 +90,12 @@ def _parser():
     return p
 
 
-#: what may follow a scheme after "+": the viscosity switches and artificial conduction
-#: (docs/method.md), e.g. --schemes sph,sph+conduction,asph_gradh+mm+conduction
+#: what may follow a scheme after "+": the viscosity switches, artificial conduction and
+#: GASPHER's volume self term (docs/method.md), e.g. --schemes sph+conduction,gasper+volume
 VARIANTS = {"mm": ["physics.av_switch=morris_monaghan"],
             "cd": ["physics.av_switch=cullen_dehnen"],
-            "conduction": ["physics.conduction=1.0"]}
+            "conduction": ["physics.conduction=1.0"],
+            "volume": ["kernel.self_term=volume"]}
 
 
 def _overrides(scheme):
@@ -234,7 +237,7 @@ def box_row(scheme, run_dir):
     return {"energy_drift": s["drift"], "relative_drift": s["relative_drift"],
             "max_abs_drift": s["max_abs_drift"], "front_start": s["front_start"],
             "front_end": s["front_end"], "top_end": s["top_end"],
-            "paper_drift": PAPER_BOX_DRIFT.get(scheme, float("nan"))}
+            "paper_drift": PAPER_BOX_DRIFT.get(scheme.split("+")[0], float("nan"))}
 
 
 def _image(name, quick):

@@ -41,7 +41,8 @@ def scene_for(n_per_axis: int):
 
     return resolve({
         "scene": {"name": "scaling", "dimension": 3, "end_time": 1e9},
-        "kernel": {"type": "gasper", "h": 1.3 / n_per_axis, "cutoff": 3.0},
+        "kernel": {"type": "gasper", "h": 1.3 / n_per_axis, "cutoff": 3.0,
+                   "self_term": "exclude"},
         "boundaries": {"periodic": ["x", "y", "z"]},
         "setup": {"kind": "lattice", "n_per_axis": n_per_axis, "jitter": 0.2,
                   "velocity": [0.5, 0.3, 0.1]},

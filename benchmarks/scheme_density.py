@@ -25,14 +25,19 @@ RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 RATIOS = (1.0, 1.5, 2.0, 3.0)
 
 
-def lattice_ratio(scheme, dim, ratio, cutoff=4.0, jitter=0.0):
+#: the rows: each scheme with its defaults, and GASPHER with the volume self term
+VARIANTS = [(name, name, {}) for name in SCHEMES] + [
+    ("gasper+volume", "gasper", {"self_term": "volume"})]
+
+
+def lattice_ratio(scheme, dim, ratio, cutoff=4.0, jitter=0.0, **kernel):
     """rho / rho_true on a periodic lattice (min, max, mean over the particles)."""
     support = cutoff if scheme != "sph" else 2.0
     # the box must hold the support twice over (no particle meets its own image twice)
     n = max({1: 64, 2: 24, 3: 12}[dim], int(np.ceil(2 * support * ratio)) + 2)
     scene = resolve({
         "scene": {"name": "density", "dimension": dim, "end_time": 1.0},
-        "kernel": {"scheme": scheme, "h": ratio / n, "cutoff": cutoff},
+        "kernel": {"scheme": scheme, "h": ratio / n, "cutoff": cutoff, **kernel},
         "boundaries": {"periodic": ["x", "y", "z"][:dim]},
         "setup": {"kind": "lattice", "n_per_axis": n, "rho": 1.0, "jitter": jitter},
     })
@@ -46,16 +51,16 @@ def main():
     lines = ["rho / rho_true on a perfect periodic lattice (in brackets: the mean on one "
              "jittered by up to 0.3 dx per axis); each scheme's defaults, l = 4",
              f"{'scheme':13} {'dim':>3} " + "".join(f"{f'h = {r:g} dx':>18}" for r in RATIOS)]
-    for scheme in SCHEMES:
+    for label, scheme, kernel in VARIANTS:
         for dim in (1, 2, 3):
             cells = []
             for ratio in RATIOS:
-                lo, hi, _ = lattice_ratio(scheme, dim, ratio)
-                _, _, jittered = lattice_ratio(scheme, dim, ratio, jitter=0.3)
-                rows.append({"scheme": scheme, "dim": dim, "h_over_dx": ratio, "min": lo,
+                lo, hi, _ = lattice_ratio(scheme, dim, ratio, **kernel)
+                _, _, jittered = lattice_ratio(scheme, dim, ratio, jitter=0.3, **kernel)
+                rows.append({"scheme": label, "dim": dim, "h_over_dx": ratio, "min": lo,
                              "max": hi, "jittered_mean": jittered})
                 cells.append(f"{0.5 * (lo + hi):.4f} ({jittered:.4f})")
-            lines.append(f"{scheme:13} {dim:>3} " + "".join(f"{c:>18}" for c in cells))
+            lines.append(f"{label:13} {dim:>3} " + "".join(f"{c:>18}" for c in cells))
             print(lines[-1], flush=True)
     os.makedirs(RESULTS, exist_ok=True)
     with open(os.path.join(RESULTS, "scheme_density.json"), "w") as f:

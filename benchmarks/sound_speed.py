@@ -13,7 +13,7 @@ from psph.analysis.waves import linear_wave_speed
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 RATIOS = (1.0, 1.2, 1.4, 1.5, 1.6, 1.8, 2.0, 2.5, 3.0, 4.0)
-VARIANTS = [("cubic", "auto"), ("gaussian", "auto"), ("gasper", "auto"), ("gasper", "volume")]
+VARIANTS = [("cubic", "auto"), ("gaussian", "auto"), ("gasper", "exclude"), ("gasper", "volume")]
 
 
 def main():

@@ -420,6 +420,8 @@ def _run(args) -> int:
     if rank == 0:
         print(f"psph: running {scene.name!r} ({scene.source}), kernel {scene.kernel.type}"
               + (f" (scheme {scene.kernel.scheme})" if scene.kernel.scheme != "none" else "")
+              + (f", self term {scene.kernel.self_term}" if scene.kernel.type == "gasper"
+                 else "")
               + f", "
               f"{scene.dim}D, -> {out}", file=sys.stderr)
         from psph.units import describe_units

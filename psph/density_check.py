@@ -50,11 +50,14 @@ def describe_scheme(scene) -> str:
 def suggested_fix(scene) -> str:
     k = scene.kernel
     if k.type == "gasper" and k.self_term in ("auto", "exclude"):
-        return "use kernel.scheme = 'gasper' or kernel.self_term = 'volume'"
+        return "use kernel.scheme = 'gasper' (the Shepard density) or kernel.self_term = 'shepard'"
     if k.type != "gasper" and k.self_term == "exclude":
         return "set kernel.self_term = 'auto' (the kernel's own self term)"
     fix = ("raise kernel.h against the particle spacing (docs/method.md gives each "
            "scheme's lattice density by h/dx)")
+    if k.type == "gasper" and k.self_term == "volume":
+        return fix + (", use kernel.self_term = 'shepard' (with kernel.cutoff >= 4 and the "
+                      "global time step) or kernel.scheme = 'sph'")
     return fix + " or use kernel.scheme = 'sph'" if k.type == "gasper" else fix
 
 

@@ -63,8 +63,9 @@ NUMBER = (int, float)
 #: the keys that override it sit beside it, in the same table.
 #:
 #: sph: classical SPH, the cubic spline (eq. 7) with constant h and its self term;
-#: gasper: GASPHER (eq. 8) with the self term that reads a uniform gas best, the
-#:   volume self term (docs/method.md: its measured bias per dimension and h/dx);
+#: gasper: GASPHER (eq. 8) with the density form that reads a uniform gas best, the
+#:   Shepard normalisation, or the volume self term where the scene rules Shepard out
+#:   (self_term "auto", _resolve_self_term; docs/method.md: the bias of each);
 #: gasper_paper: GASPHER exactly as the paper prints it, j = i excluded (eq. A10,
 #:   i != j) and eq. 8's 1D factor 2/(sqrt(pi) h) (densities twice the physical
 #:   ones in 1D, same dynamics as "unit").
@@ -81,7 +82,7 @@ SCHEMES = {
              "smoothing": "adaptive", "adaptive_form": "symmetrised_omega"},
     "asph_gradh": {"type": "cubic", "self_term": "include", "normalisation": "unit",
                    "smoothing": "adaptive", "adaptive_form": "grad_h"},
-    "gasper": {"type": "gasper", "self_term": "volume", "normalisation": "unit",
+    "gasper": {"type": "gasper", "self_term": "auto", "normalisation": "unit",
                "smoothing": "constant"},
     "gasper_paper": {"type": "gasper", "self_term": "exclude", "normalisation": "printed",
                      "smoothing": "constant"},
@@ -134,9 +135,12 @@ SCHEMA = {
                              doc="GASPHER 1D: unit integral, or eq. 8 as printed (integral 2)"),
         "self_term": Key(str, "auto", choices=("auto", "include", "exclude", "volume",
                                                 "shepard"),
-                         doc="summation density self term; auto: excluded for GASPHER only; "
-                             "volume: GASPHER's self-consistent self term; shepard: GASPHER's "
-                             "sum over the sum of the neighbours' cubic-spline volumes"),
+                         doc="summation density self term; auto: included, and for "
+                             "GASPHER 'shepard' ('volume' with cutoff < 4, block steps or a "
+                             "neighbour cap; 'exclude' with the printed 1D normalisation); "
+                             "exclude: the paper's j != i; volume: GASPHER's self-consistent "
+                             "self term; shepard: GASPHER's sum over the sum of the "
+                             "neighbours' cubic-spline volumes"),
         "cells_per_cutoff": Key(int, 1, in_range(1, 4), doc="neighbour-grid cells per cutoff"),
         "min_neighbours": Key(int, 1, non_negative,
                               doc="a particle with fewer neighbours inside its kernel support "
@@ -275,7 +279,7 @@ def resume_overrides(scene_text: str, overrides, source: str):
     Returns ``(scene, changes)``, ``changes`` the ``key: old -> new`` lines.  Any
     other key raises :class:`SceneError` naming it and the keys that are allowed.
     """
-    raw = tomllib.loads(scene_text)
+    raw = stored_scene(scene_text)
     before = resolve(raw, source)
     for text in overrides:
         layer = parse_assignment(text)
@@ -576,7 +580,51 @@ def _fast_checks(d: dict, source: str) -> None:
                              "drop the other setting")
 
 
+def _resolve_self_term(d: dict) -> None:
+    """Make ``[kernel] self_term = "auto"`` concrete, so that the resolved scene (written
+    into every snapshot and checkpoint) names the density form the run uses.
+
+    The compact kernels and the Gaussian include their self term.  GASPHER gets the
+    form that reads a uniform gas best among those the scene allows (docs/method.md):
+    the Shepard normalisation; the volume self term where Shepard cannot run (a
+    cutoff below 4 h, where the cubic spline's volumes at 2 h do not fit, block time
+    steps, a neighbour cap); the paper's exclusion with the printed 1D normalisation,
+    whose kernel neither correction assumes.
+    """
+    k = d["kernel"]
+    if k["self_term"] != "auto":
+        return
+    if k["type"] != "gasper":
+        k["self_term"] = "include"
+    elif k["normalisation"] == "printed" and d["scene"]["dimension"] == 1:
+        k["self_term"] = "exclude"
+    elif k["cutoff"] < 4.0 or d["time"]["block_steps"] or k["neighbour_cap"]:
+        k["self_term"] = "volume"
+    else:
+        k["self_term"] = "shepard"
+
+
+#: what ``self_term = "auto"`` meant for GASPHER in scenes stored before it was made
+#: concrete at resolution (psph 0.x up to 2026-12-13): the paper's exclusion of j = i
+LEGACY_GASPHER_AUTO = "exclude"
+
+
+def stored_scene(scene_text: str) -> dict:
+    """The raw scene of a snapshot or checkpoint, with the meaning it had when written.
+
+    Scenes resolved before ``self_term = "auto"`` was made concrete store "auto",
+    which for GASPHER meant the paper's form; a resumed run must keep it.
+    """
+    raw = tomllib.loads(scene_text)
+    kernel = raw.get("kernel", {})
+    if kernel.get("type", "gasper") == "gasper" and kernel.get("self_term", "auto") == "auto":
+        kernel["self_term"] = LEGACY_GASPHER_AUTO
+        raw["kernel"] = kernel
+    return raw
+
+
 def _cross_checks(d: dict, source: str) -> None:
+    _resolve_self_term(d)
     dim = d["scene"]["dimension"]
     _adaptive_checks(d, source)
     _switch_checks(d, source)

@@ -451,8 +451,12 @@ def test_summation_masses_make_the_tube_read_its_states(sets, bias):
         assert np.max(np.abs(s["density"][inner] / rho0[inner] - want)) < 1e-12
 
 
-def test_summation_masses_refuse_the_volume_self_term():
+@pytest.mark.parametrize("self_term", ["volume", "shepard"])
+def test_summation_masses_refuse_the_gasper_density_corrections(self_term):
+    # (the gasper scheme's own form is the Shepard density, the volume self term an option)
     from psph.scene import SceneError
 
-    with pytest.raises(SceneError, match="summation_masses = true with .*self_term = 'volume'"):
-        load_scene(SOD, "quick", ["kernel.scheme=gasper", "setup.summation_masses=true"])
+    with pytest.raises(SceneError, match=f"summation_masses = true with .*self_term = "
+                                         f"'{self_term}'"):
+        load_scene(SOD, "quick", ["kernel.scheme=gasper", f"kernel.self_term={self_term}",
+                                  "setup.summation_masses=true"])

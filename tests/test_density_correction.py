@@ -20,7 +20,7 @@ def lattice_density(dim, self_term, ratio, n, kernel="gasper"):
 @pytest.mark.parametrize("dim,n", [(1, 400), (2, 40), (3, 14)])
 def test_paper_gasper_underestimates_and_volume_term_recovers_uniform_density(dim, n):
     # given a unit-density gas on a lattice jittered by 0.3 spacings, h = 2 dx
-    plain = lattice_density(dim, "auto", 2.0, n)
+    plain = lattice_density(dim, "exclude", 2.0, n)
     fixed = lattice_density(dim, "volume", 2.0, n)
     # then the paper's sum (self term excluded) misses about a third of the mass
     # (measured 0.72, 0.68, 0.66 in 1D, 2D, 3D: benchmarks/density_lattice.py)

@@ -30,7 +30,8 @@ BITWISE_STEPS = 150
 #: starts at 1.9188e-5) and the 99th-percentile front height (starts at 4.8)
 QUICK = {
     "sph": {"drift": 1.3438e-09, "front": 15.013},
-    "gasper": {"drift": 6.3958e-10, "front": 14.431},
+    "gasper": {"drift": 3.0119e-10, "front": 13.630},  # the Shepard density
+    "gasper_volume": {"drift": 6.3958e-10, "front": 14.431},
     "gasper_paper": {"drift": 3.2450e-09, "front": 21.521},
     "asph": {"drift": -8.3808e-10, "front": 19.866},
     "asph_gradh": {"drift": -8.1286e-10, "front": 19.504},
@@ -129,7 +130,9 @@ def quick_runs(tmp_path_factory):
     out = {}
     for scheme in QUICK:
         d = tmp_path_factory.mktemp(f"box_{scheme}")
-        scene = load_scene(SCENE, "quick", [f"kernel.scheme={scheme}"])
+        sets = ["kernel.scheme=gasper", "kernel.self_term=volume"] \
+            if scheme == "gasper_volume" else [f"kernel.scheme={scheme}"]
+        scene = load_scene(SCENE, "quick", sets)
         with open(os.devnull, "w") as quiet:
             run_scene(scene, str(d / "run"), progress=False, stream=quiet)
         out[scheme] = (scene, d / "run")

@@ -140,7 +140,9 @@ def test_uniform_lattice_summation_density_is_within_the_measured_bias(name, dim
     n = {1: 32, 2: 16, 3: 10}[dim]
     scene = resolve({
         "scene": {"name": "lattice", "dimension": dim, "end_time": 1.0},
-        "kernel": {"type": name, "h": h_over_dx / n, "cutoff": 3.0},
+        # each kernel's own sum: GASPHER as the paper prints it, without a density correction
+        "kernel": {"type": name, "h": h_over_dx / n, "cutoff": 3.0}
+        | ({"self_term": "exclude"} if name == "gasper" else {}),
         "boundaries": {"periodic": ["x", "y", "z"][:dim]},
         "setup": {"kind": "lattice", "n_per_axis": n},
     })

@@ -38,7 +38,8 @@ def totals(arrays, potential):
 @pytest.mark.parametrize("gap_h", [0.0, 1e-12])
 def test_a_close_pair_merges_conserving_mass_momentum_and_energy(kernel, gap_h):
     # given the disc's binary potential, merging on, and a pair gap_h * h apart
-    sc = load_scene(DISC, "quick", [f"kernel.type='{kernel}'", "injection.enabled=false",
+    sc = load_scene(DISC, "quick", ["kernel.scheme='none'", f"kernel.type='{kernel}'",
+                                    "injection.enabled=false",
                                     "boundaries.accretion_radius=0.0"])
     arrays = pair_cloud(gap_h * 0.02)
     store = ParticleStore.from_arrays({k: v.copy() for k, v in arrays.items()})
@@ -61,7 +62,8 @@ def test_a_close_pair_merges_conserving_mass_momentum_and_energy(kernel, gap_h):
 
 @pytest.mark.parametrize("kernel", sorted(KERNELS))
 def test_coincident_particles_without_merging_give_no_inf_or_nan(kernel):
-    sc = load_scene(DISC, "quick", [f"kernel.type='{kernel}'", "injection.enabled=false",
+    sc = load_scene(DISC, "quick", ["kernel.scheme='none'", f"kernel.type='{kernel}'",
+                                    "injection.enabled=false",
                                     "physics.merging=false"])
     store = ParticleStore.from_arrays(pair_cloud(0.0))
     sim = Simulation(sc, store=store, box=(-0.6 * np.ones(3), 0.6 * np.ones(3)))

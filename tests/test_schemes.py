@@ -27,7 +27,9 @@ SOD = os.path.join(JOBS, "sod_a.toml")
 LATTICE_TABLE = {
     "sph": {1: (1.0000, 1.0041, 1.0000, 1.0000), 2: (1.0009, 1.0034, 1.0000, 1.0000),
             3: (1.0000, 1.0018, 1.0001, 1.0000)},
-    "gasper": {1: (0.9523, 0.9862, 0.9942, 0.9983), 2: (0.8743, 0.9365, 0.9582, 0.9751),
+    "gasper": {1: (1.0000, 1.0000, 1.0000, 1.0000), 2: (1.0000, 1.0000, 1.0000, 1.0000),
+               3: (1.0001, 1.0000, 1.0000, 1.0000)},
+    "volume": {1: (0.9523, 0.9862, 0.9942, 0.9983), 2: (0.8743, 0.9365, 0.9582, 0.9751),
                3: (0.8269, 0.9042, 0.9347, 0.9604)},
     "gasper_paper": {1: (0.4359, 0.6239, 0.7179, 0.8119), 2: (0.3441, 0.5456, 0.6550, 0.7681),
                      3: (0.2894, 0.4930, 0.6110, 0.7365)},
@@ -35,17 +37,24 @@ LATTICE_TABLE = {
 RATIOS = (1.0, 1.5, 2.0, 3.0)
 #: the adaptive-h schemes (cubic spline, h from rho h^d = m eta^d)
 ADAPTIVE_SCHEMES = ("asph", "asph_gradh")
+#: what "auto" resolves to under each scheme on these lattices (cutoff 4, global step)
+RESOLVED_SELF_TERM = {"gasper": "shepard"}
 
 
 def lattice_sum(scheme, dim, ratio, cutoff=4.0):
     """rho / rho_true of a unit-density perfect lattice, written out from eq. 7 and 8 and
-    the volume self term's equation, with no psph code: sum over lattice offsets."""
+    the volume self term's equation, with no psph code: sum over lattice offsets.
+    ``scheme`` "volume" is GASPHER with the volume self term; "gasper" (the Shepard
+    density) reads, on a lattice where every volume is the same, the cubic spline's
+    density at 2 h."""
     dx, h = 1.0, ratio
     if scheme in ADAPTIVE_SCHEMES:
         # h from rho h^d = m eta^d (eta = 1.2, m = dx^d = 1); the ratio is only the guess
         h = brentq(lambda x: lattice_sum("sph", dim, x) * x**dim - 1.2**dim, 0.8, 2.0,
                    xtol=1e-15, rtol=1e-14)
         return lattice_sum("sph", dim, h)
+    if scheme == "gasper":
+        return lattice_sum("sph", dim, 2.0 * ratio)
     support = 2.0 if scheme == "sph" else cutoff
     k = int(support * ratio) + 1
     axes = np.meshgrid(*[np.arange(-k, k + 1)] * dim, indexing="ij")
@@ -81,21 +90,24 @@ def test_a_scheme_sets_kernel_type_self_term_and_normalisation(scheme):
     # given a scene that names a scheme and none of the keys it sets
     scene = lattice_scene(scheme, 2, 1.5)
     # then the resolved kernel has the scheme's values
-    assert {k: scene.kernel[k] for k in SCHEMES[scheme]} == SCHEMES[scheme]
+    expect = SCHEMES[scheme] | ({"self_term": RESOLVED_SELF_TERM[scheme]}
+                                if scheme in RESOLVED_SELF_TERM else {})
+    assert {k: scene.kernel[k] for k in SCHEMES[scheme]} == expect
     # and the resolved scene (scene.toml, snapshots, checkpoints) records the scheme
     # and its values, and reads back to the same scene
     again = resolve(tomllib.loads(scene.to_toml()))
     assert again.kernel.to_dict() == scene.kernel.to_dict() and again.kernel.scheme == scheme
 
 
-def test_no_scheme_keeps_todays_kernel():
-    # given the shipped Sod scene, which names no scheme
+def test_no_scheme_gets_the_shepard_gasper():
+    # given the shipped Sod scene, which names no scheme and leaves self_term to "auto"
     scene = load_scene(SOD)
-    # then the kernel is today's default: GASPHER, unit 1D normalisation, self term
-    # excluded (auto), no volume term -- the loops get the same numbers as before
-    assert scene.kernel.scheme == "none"
+    # then the kernel is GASPHER with unit 1D normalisation and the Shepard density: the
+    # pair sum without j = i, divided by the neighbours' volumes (docs/method.md)
+    assert scene.kernel.scheme == "none" and scene.kernel.self_term == "shepard"
     ph = Physics.from_scene(scene)
-    assert (ph.kernel.name, ph.kernel.self_term, ph.volume_self_term) == ("gasper", False, False)
+    assert (ph.kernel.name, ph.kernel.self_term, ph.volume_self_term, ph.shepard) == \
+        ("gasper", False, False, True)
     assert ph.kernel.norm == 1 / math.sqrt(math.pi)
 
 
@@ -133,9 +145,10 @@ def test_contradictory_combinations_are_refused_in_one_line(capsys, sets, fragme
     assert fragment in lines[0] and "use scheme = " in lines[0]
 
 
-def test_gasper_paper_runs_todays_sod_dynamics():
-    # given Sod A as shipped (unit normalisation) and as gasper_paper (eq. 8 printed)
-    today = Simulation(load_scene(SOD, "quick"))
+def test_gasper_paper_runs_the_unit_forms_dynamics():
+    # given Sod A with the paper's self term in unit normalisation and as gasper_paper
+    # (eq. 8 printed)
+    today = Simulation(load_scene(SOD, "quick", ["kernel.self_term=exclude"]))
     paper = Simulation(load_scene(SOD, "quick", ["kernel.scheme=gasper_paper"]))
     # then the printed form reports twice the density and the same accelerations
     # and du/dt (docs/method.md: the factor 2 cancels)
@@ -169,15 +182,17 @@ def test_documented_lattice_table_is_the_lattice_sum():
                     (scheme, dim, ratio)
 
 
-def test_where_the_gasper_scheme_reads_a_uniform_gas_within_one_percent():
+def test_where_the_gasper_self_terms_read_a_uniform_gas_within_one_percent():
     # the volume self term: within 1 % only in 1D from h = 2 dx; within 5 % in 1D
     # at every h, in 2D from h = 2 dx, in 3D from h = 3 dx (docs/method.md)
     within_1 = {(d, r) for d in (1, 2, 3) for r in RATIOS
-                if abs(lattice_sum("gasper", d, r) - 1) < 0.01}
+                if abs(lattice_sum("volume", d, r) - 1) < 0.01}
     within_5 = {(d, r) for d in (1, 2, 3) for r in RATIOS
-                if abs(lattice_sum("gasper", d, r) - 1) < 0.05}
+                if abs(lattice_sum("volume", d, r) - 1) < 0.05}
     assert within_1 == {(1, 2.0), (1, 3.0)}
     assert within_5 == {(1, 1.0), (1, 1.5), (1, 2.0), (1, 3.0), (2, 2.0), (2, 3.0), (3, 3.0)}
+    # the gasper scheme's Shepard density: within 1 % everywhere (within 1e-4)
+    assert all(abs(lattice_sum("gasper", d, r) - 1) < 1e-4 for d in (1, 2, 3) for r in RATIOS)
 
 
 def test_quantiles_are_the_nearest_rank_order_statistics():
@@ -198,14 +213,15 @@ def run_start(tmp_path, *sets):
 
 
 def test_paper_form_sod_warns_at_start_and_in_its_summary(tmp_path):
-    # given Sod A as shipped (the paper's GASPHER form: self term excluded), h = dx
-    err, summary = run_start(tmp_path)
+    # given Sod A with the paper's GASPHER form (self term excluded), h = dx
+    err, summary = run_start(tmp_path, "kernel.self_term=exclude")
     warnings = [x for x in err.splitlines() if x.startswith("psph: warning")]
     # then one warning line names the median, the worst ratio, the kernel and the fix
     assert len(warnings) == 1
     w = warnings[0]
-    assert "kernel gasper, self_term 'auto'" in w and "worst" in w
-    assert "use kernel.scheme = 'gasper' or kernel.self_term = 'volume'" in w
+    assert "kernel gasper, self_term 'exclude'" in w and "worst" in w
+    assert "use kernel.scheme = 'gasper' (the Shepard density) or kernel.self_term = " \
+        "'shepard'" in w
     # and its median is the lattice sum sum_{k != 0} exp(-k^2) / sqrt(pi), |k| < 4, to the
     # printed 4 decimals (the check itself is within 1.3e-9 of the order statistic)
     median = float(w.split("density is ")[1].split()[0])
@@ -216,8 +232,10 @@ def test_paper_form_sod_warns_at_start_and_in_its_summary(tmp_path):
     assert (tmp_path / "density_check.txt").read_text().strip() == summary.density
 
 
-def test_cubic_sod_does_not_warn(tmp_path):
-    err, summary = run_start(tmp_path, "kernel.scheme=sph")
+@pytest.mark.parametrize("sets", [("kernel.scheme=sph",), ()])
+def test_cubic_and_shipped_gasper_sod_do_not_warn(tmp_path, sets):
+    # the cubic spline and the shipped GASPHER (the Shepard density: the cubic's at 2 h)
+    err, summary = run_start(tmp_path, *sets)
     assert "warning" not in err
     assert "median 1.0000" in summary.density and "within 5%" in summary.density
 
@@ -259,6 +277,7 @@ def test_check_is_the_same_on_two_ranks_and_warns_once(tmp_path):
 def test_a_resumed_run_repeats_the_check_of_its_start(tmp_path):
     from psph.run import resume_run
 
-    _, first = run_start(tmp_path, "kernel.scheme=gasper", "checkpoint.every_steps=1")
+    _, first = run_start(tmp_path, "kernel.scheme=gasper", "kernel.self_term=volume",
+                         "checkpoint.every_steps=1")
     resumed = resume_run(str(tmp_path), steps=2, progress=False, stream=io.StringIO())
     assert resumed.density == first.density and "median 0.9523" in resumed.density

@@ -19,5 +19,13 @@ def test_cubic_spline_sound_speed_dips_near_h_of_one_and_a_half_spacings():
 @pytest.mark.parametrize("ratio", (1.0, 2.0))
 def test_paper_gasper_runs_fast_and_the_volume_self_term_fixes_it(ratio):
     # self term excluded: density too low, p/rho^2 too high -> c_eff 1.34 (h = dx), 1.14 (2 dx)
-    assert linear_wave_speed("gasper", ratio) > 1.1
+    assert linear_wave_speed("gasper", ratio, self_term="exclude") > 1.1
     assert abs(linear_wave_speed("gasper", ratio, self_term="volume") - 1.0) < 0.01
+
+
+@pytest.mark.parametrize("ratio, bound", [(1.0, 0.025), (2.0, 0.01)])
+def test_the_shepard_gasper_wave_speed(ratio, bound):
+    # the Shepard density (the default): c_eff / c = 1.0196 at h = dx, 1.0072 at 2 dx
+    # (measured; docs/method.md): the lattice density is right, but the energy equation
+    # integrates the raw pair sum's rate, not the Shepard density's (docs/method.md)
+    assert abs(linear_wave_speed("gasper", ratio) - 1.0) < bound

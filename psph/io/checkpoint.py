@@ -66,9 +66,9 @@ class Checkpoint:
 
     def scene(self):
         """The resolved scene of the run (a :class:`psph.scene.Scene`)."""
-        from psph.scene import resolve
+        from psph.scene import resolve, stored_scene
 
-        return resolve(tomllib.loads(self.scene_text), f"{self.path} [scene]")
+        return resolve(stored_scene(self.scene_text), f"{self.path} [scene]")
 
 
 def checkpoint_name(step: int) -> str:
