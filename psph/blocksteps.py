@@ -270,9 +270,14 @@ def substep(sim, dt_limit=None) -> float:
         if low < sim.physics.dt_min:
             from psph.guards import timestep_collapse
             raise SimulationError(timestep_collapse(sim, low))
-    if rows.size and lev.max() > MAX_LEVELS:
-        raise _level_error(sim, rows, dtl, math.ldexp(float(c["block_delta"]), -MAX_LEVELS))
     need = int(dom.max(float(lev.max()) if rows.size else 0.0))
+    if need > MAX_LEVELS:
+        # every rank stops here, before anything has changed, so that the run can write
+        # the checkpoint of the state this substep started from; the rank that holds the
+        # particle names it, the others add nothing to the agreed message (psph.run)
+        if rows.size and lev.max() > MAX_LEVELS:
+            raise _level_error(sim, rows, dtl, math.ldexp(float(c["block_delta"]), -MAX_LEVELS))
+        raise SimulationError("")
     if need > clock.depth(sim):
         T = refine(sim, need)
     K = clock.depth(sim)

@@ -117,8 +117,11 @@ class InjectedFailure:
     For the tests (tests/extremes/).  WHERE is ``density`` (a
     :class:`SimulationError` in the density pass of step STEP, where a particle
     without neighbours is reported), ``snapshot`` (an ENOSPC ``OSError`` in the
-    first snapshot write at or after step STEP) or ``nan:FIELD`` (FIELD of the
-    rank's first particle becomes NaN after step STEP).
+    first snapshot write at or after step STEP), ``nan:FIELD`` (FIELD of the
+    rank's first particle becomes NaN after step STEP) or ``collapse`` (with block
+    time steps: after the first step from STEP on that ends inside a cycle, every
+    particle of the rank asks for a step of 1e-300, below the finest level the cycle
+    can have).
     """
 
     def __init__(self, spec: str | None, rank: int):
@@ -155,6 +158,10 @@ class InjectedFailure:
             raise OSError(errno.ENOSPC, "No space left on device (PSPH_TEST_FAIL)", path)
 
     def after_step(self, sim) -> None:
+        if self.active and self.where == "collapse" and sim.step_count >= self.step \
+                and not getattr(self, "fired", False) and sim.counters.get("block_tick", 0):
+            sim.store["dt_limit"][:] = 1e-300
+            self.fired = True
         if self.active and self.where.startswith("nan:") and sim.step_count == self.step \
                 and sim.store.n:
             a = sim.store.active(self.where[4:])

@@ -162,3 +162,28 @@ def test_time_step_collapse_on_two_ranks_checkpoints_and_names_the_particle(scen
     assert m, lines[0]
     assert int(m.group(3)) == int(m.group(1)) - 1
     verify_checkpoint(m.group(4))
+
+
+def test_block_step_collapse_on_one_rank_checkpoints_on_both(tmp_path):
+    # given the quick disc with block steps, in which every particle of rank 1 asks for a
+    # step of 1e-300 once a step from 20 on ends inside a cycle: below the finest level
+    # (the cycle / 2^52) the hierarchy can give.  (Before the level check was a global
+    # decision, the rank that held the particle stopped alone and the run lost every
+    # step since its last checkpoint: the h = 5e-3 disc lost 28 minutes so.)
+    run = str(tmp_path / "run")
+    rc, err, seconds = psph(2, "run", os.path.join(ROOT, "jobs", "disc_viscous.toml"),
+                            "--preset", "quick", "--out", run, "--steps", "400", "--quiet",
+                            "--set", "time.block_steps=true", fail="1:20:collapse")
+    assert rc != 0 and seconds < DEADLINE_S
+    # then both ranks stop at the opening of the next substep, before anything changed,
+    # checkpoint the state it started from together, and one line names the particle
+    lines = errors(err)
+    assert len(lines) == 1, err
+    m = re.fullmatch(r"psph: error: particle id \d+ at \[.+\] needs a time step 1e-300 at "
+                     r"t = \S+, below the finest step of the block hierarchy \(\S+, the cycle / "
+                     r"2\^52\): a time-step collapse; check the state near that particle; the last "
+                     r"good state \(step (\d+), t = \S+\) is in (\S+): fix the cause, then continue "
+                     + re.escape(f"with `psph resume {run}`"), lines[0])
+    assert m, lines[0]
+    assert m.group(2) == f"{run}/checkpoints/checkpoint_{int(m.group(1)):010d}.h5"
+    verify_checkpoint(m.group(2))
