@@ -142,7 +142,11 @@ def test_rebalancing_every_step_keeps_the_state():
     from psph.decomposition.domain import MPIDomain
 
     comm = world()
-    scene = tube(**{"parallel.rebalance_threshold": 1.0000000001})
+    # (GASPHER as printed: its fast waves change the neighbour counts within 4 steps; with
+    # the volume self term, the 3D tube's default at l = 3, the two halves' costs stay
+    # equal to the last bit over them and nothing rebalances)
+    scene = tube(**{"parallel.rebalance_threshold": 1.0000000001,
+                    "kernel.self_term": "exclude"})
     ref = run(scene, 4)
     domain = MPIDomain.for_scene(scene, comm)
     sim = run(scene, 4, domain)
