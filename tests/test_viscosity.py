@@ -53,3 +53,33 @@ def test_sine_shear_flow_decelerates_at_nu_k2(kernel):
     expect = -0.01 * k * k * s["velocity"][:, 0]
     ratio = np.polyfit(expect, s["acceleration"][:, 0], 1)[0]
     assert 0.7 < ratio < 1.3, ratio
+
+
+def test_a_particle_without_viscosity_of_its_own_is_as_stiff_as_its_pairs():
+    # given two particles 0.5 h apart, one with nu = 0 (as below viscosity_min_neighbours)
+    # and one with nu = 1: the pair's friction K_ij = m F (eta_i + eta_j) / (2 rho_i rho_j)
+    # acts on both
+    from psph.kernels import get_kernel
+    from psph.neighbours import build_cell_grid
+    from psph.physics.viscosity import direct_viscous_forces
+
+    k = get_kernel("gasper", 3, 4.0)
+    h = 0.1
+    pos = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0]])
+    grid = build_cell_grid(pos, np.arange(2), k.support * h, 3)
+    o = grid.order
+    vel = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]])[o]
+    nu = np.array([0.0, 1.0])[o]
+    ones = np.ones(2)
+    acc, heat, rate = direct_viscous_forces(
+        np.arange(2), np.ascontiguousarray(pos[o]), np.ascontiguousarray(vel), ones,
+        ones * h, ones, np.ascontiguousarray(nu), grid.cell_coord, grid.cell_start, grid.dims,
+        grid.offsets, k.code, 3, k.norm, k.support, 5.0 / 3.0, 5.0 / 3.0)
+    # then both get the same rate, the pair's (the limit C_visc / rate binds both), where
+    # a limit from the particle's own nu left the nu = 0 one without any
+    assert rate[0] > 0 and rate[0] == rate[1]
+    # and the shear friction damps their relative velocity at (5/3) (K_01 + K_10) = the
+    # sum of their rates times 5/3: one explicit step of C_visc / rate (0.125) keeps it
+    # well inside stability (|1 - 2 (5/3) 0.125| < 1)
+    w_rate = -(acc[1, 1] - acc[0, 1]) / (vel[1, 1] - vel[0, 1])
+    assert abs(w_rate - 5.0 / 3.0 * (rate[0] + rate[1])) < 1e-12 * w_rate

@@ -187,10 +187,14 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
     stress.  Each pair's force is a friction against its relative velocity and
     its heating is >= 0, so a singular kernel gradient (GASPHER's 1/r^(d+1) at
     r -> 0) makes the pair stiff, never unstable.  Returns (acc, du/dt, rate)
-    with rate_i = sum_j m_j F_ij / rho_i: the relative velocity of a pair decays
-    at about 2 (c_s + c_r) nu m_j F_ij / rho, at most ~6.7 nu rate_i, so the
-    explicit time step must stay below about 1 / (nu rate_i) (the limit is
-    C_visc / (nu rate); about C_visc h^2 / (2 nu) for a well-sampled Gaussian).
+    with rate_i = sum_j K_ij: the relative velocity of a pair decays at about
+    (c_s + c_r) (K_ij + K_ji), at most ~6.7 rate_i, so the explicit time step
+    must stay below about 1 / rate_i (the limit is C_visc / rate; about
+    C_visc h^2 / (2 nu) for a well-sampled Gaussian).  rate_i carries the
+    neighbours' eta_j: a particle of small or no viscosity of its own (nu = 0
+    below viscosity_min_neighbours) next to a hot, viscous one is as stiff as
+    its pairs (with block time steps, a limit from nu_i alone let such a
+    particle take steps its pairs could not, and its heating ran away).
     """
     n = targets.size
     acc = np.zeros((n, 3))
@@ -216,8 +220,8 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
             if j == i or r2 == 0.0:
                 continue
             fm = -mass[j] * kernel_f(code, dim, r2, hi, norm, support)
-            sf += fm
             kk = fm * (eta_i + rho[j] * nu[j]) / (2.0 * rho[i] * rho[j])
+            sf += kk
             d0 = pos[i, 0] - pos[j, 0]
             d1 = pos[i, 1] - pos[j, 1]
             d2 = pos[i, 2] - pos[j, 2]
@@ -233,7 +237,7 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
         acc[t, 1] = ay
         acc[t, 2] = az
         dudt[t] = du
-        rate[t] = sf / rho[i]
+        rate[t] = sf
     return acc, dudt, rate
 
 
@@ -343,14 +347,13 @@ class PhysicalViscosity(Term):
         du_dt[ctx.perm] += heat
         busy = np.zeros(store.n)
         busy[ctx.perm] = rate
-        busy *= store["kinematic_viscosity"]
         with np.errstate(divide="ignore"):
             #: each owned particle's viscous limit (inf where nu = 0), store order
             self.particle_dt = np.where(busy > 0, self.courant / busy, math.inf)
         self._dt = float(self.particle_dt.min()) if store.n else math.inf
 
     def timestep(self, store) -> float:
-        """The viscous limit of the last evaluation: direct, min C_visc / (nu rate);
+        """The viscous limit of the last evaluation: direct, min C_visc / rate;
         flebbe, min C_visc h^2 / (nu s)."""
         self.count("timestep")
         return self._dt
