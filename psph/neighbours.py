@@ -122,25 +122,98 @@ def build_cell_grid(position: np.ndarray, ids: np.ndarray, cutoff: float, dim: i
     elif not cell_size > 0:
         raise ValueError(f"cell_size must be positive, got {cell_size}")
     n = position.shape[0]
-    coord = np.zeros((n, 3), dtype=np.int64)
+    lo = np.zeros(3, np.int64)
+    dims = np.ones(3, np.int64)
     if n:
-        cells = np.floor(position[:, :dim] / cell_size)
-        span = cells.max(axis=0) - cells.min(axis=0) + 1.0
+        # the cells' extent in the floats first, so that a grid too large for memory is
+        # refused before any integer conversion (far beyond it int64 coordinates overflow)
+        cmin, cmax = _cell_extent(position, dim, cell_size)
+        span = cmax - cmin + 1.0
         if float(np.prod(span)) > max(MAX_CELLS, 8 * n):
             extent = float(np.max(np.ptp(position[:, :dim], axis=0)))
             raise GridTooLarge(float(np.prod(span)), extent, cell_size)
-        coord[:, :dim] = cells.astype(np.int64)
-    lo = coord.min(axis=0) if n else np.zeros(3, np.int64)
-    dims = (coord.max(axis=0) - lo + 1) if n else np.ones(3, np.int64)
-    rel = coord - lo
-    lin = (rel[:, 2] * dims[1] + rel[:, 1]) * dims[0] + rel[:, 0]
-    order = np.lexsort((ids, lin)).astype(np.int64)
-    ncell = int(np.prod(dims))
-    counts = np.bincount(lin, minlength=ncell) if n else np.zeros(ncell, np.int64)
+        lo[:dim] = cmin.astype(np.int64)
+        dims[:dim] = cmax.astype(np.int64) - lo[:dim] + 1
+    order, cell_start, cell_coord, crowded = _sort_into_cells(position, ids, dim, cell_size,
+                                                              lo, dims, CELL_SORT_MAX)
+    if crowded:
+        # a cell holds more than CELL_SORT_MAX rows: sort by (cell, id) in numpy instead of
+        # the insertion sort within each cell (the same order: both are stable)
+        rel = cell_coord
+        lin = (rel[:, 2] * dims[1] + rel[:, 1]) * dims[0] + rel[:, 0]
+        order = np.lexsort((ids, lin)).astype(np.int64)
+        cell_coord = np.ascontiguousarray(rel[order])
+    return CellGrid(order, cell_start, cell_coord, dims, lo, float(cell_size), float(cutoff),
+                    int(dim))
+
+
+#: build_cell_grid sorts each cell's rows by id with an insertion sort up to this many rows
+#: in a cell (beyond, numpy's lexsort of the whole set)
+CELL_SORT_MAX = 64
+
+
+@njit(cache=True)
+def _cell_extent(position, dim, cell_size):
+    """min and max over the rows of floor(x_a / cell_size) on the first ``dim`` axes."""
+    cmin = np.full(dim, np.inf)
+    cmax = np.full(dim, -np.inf)
+    for i in range(position.shape[0]):
+        for a in range(dim):
+            c = np.floor(position[i, a] / cell_size)
+            cmin[a] = min(cmin[a], c)
+            cmax[a] = max(cmax[a], c)
+    return cmin, cmax
+
+
+@njit(cache=True)
+def _sort_into_cells(position, ids, dim, cell_size, lo, dims, sort_max):
+    """Rows sorted by (linear cell, id), stable: a counting sort by cell, then an insertion
+    sort by id within each cell (the order of ``np.lexsort((ids, cell))``).
+
+    Returns (order, cell_start, cell_coord, crowded); with ``crowded`` (a cell holds more
+    than ``sort_max`` rows) ``order`` is not sorted by id within cells and
+    ``cell_coord`` holds every input row's coordinates in input order instead.
+    """
+    n = position.shape[0]
+    ncell = dims[0] * dims[1] * dims[2]
+    rel = np.zeros((n, 3), dtype=np.int64)
+    lin = np.empty(n, dtype=np.int64)
     cell_start = np.zeros(ncell + 1, dtype=np.int64)
-    np.cumsum(counts, out=cell_start[1:])
-    return CellGrid(order, cell_start, np.ascontiguousarray(rel[order]), dims.astype(np.int64),
-                    lo.astype(np.int64), float(cell_size), float(cutoff), int(dim))
+    for i in range(n):
+        for a in range(dim):
+            rel[i, a] = np.int64(np.floor(position[i, a] / cell_size)) - lo[a]
+        c = (rel[i, 2] * dims[1] + rel[i, 1]) * dims[0] + rel[i, 0]
+        lin[i] = c
+        cell_start[c + 1] += 1
+    crowded = False
+    for c in range(ncell):
+        if cell_start[c + 1] > sort_max:
+            crowded = True
+        cell_start[c + 1] += cell_start[c]
+    order = np.empty(n, dtype=np.int64)
+    fill = cell_start[:ncell].copy()
+    for i in range(n):
+        c = lin[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    if crowded:
+        return order, cell_start, rel, True
+    for c in range(ncell):
+        a = cell_start[c]
+        b = cell_start[c + 1]
+        for k in range(a + 1, b):
+            row = order[k]
+            key = ids[row]
+            m = k - 1
+            while m >= a and ids[order[m]] > key:
+                order[m + 1] = order[m]
+                m -= 1
+            order[m + 1] = row
+    coord = np.empty((n, 3), dtype=np.int64)
+    for k in range(n):
+        for a in range(3):
+            coord[k, a] = rel[order[k], a]
+    return order, cell_start, coord, False
 
 
 @njit(cache=True)
