@@ -609,7 +609,8 @@ class Simulation:
         inv = np.empty_like(grid.order)
         inv[grid.order] = np.arange(grid.order.size)
         where = inv[: s.n]
-        perm = np.argsort(where, kind="stable")
+        # the owned rows in sorted order (argsort(where), without the sort)
+        perm = grid.order[grid.order < s.n]
         return ghosts, grid, srt, where, perm
 
     def _adaptive_reach(self) -> None:

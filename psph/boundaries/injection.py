@@ -53,18 +53,28 @@ def occupied_injectors(pos, inj, radius, lo, hi):
     """1.0 for each injector with a particle of ``pos`` closer than ``radius``, else 0.0."""
     out = np.zeros(inj.shape[0])
     r2max = radius * radius
+    # the particles inside the injectors' box, then each injector's search stops at its
+    # first occupant (most injectors are occupied most of the time), searching from the
+    # last rows (the newest particles, injected there, come last)
+    near = np.empty(pos.shape[0], dtype=np.int64)
+    m = 0
     for p in range(pos.shape[0]):
         x = pos[p, 0]
         y = pos[p, 1]
         z = pos[p, 2]
         if x < lo[0] or x > hi[0] or y < lo[1] or y > hi[1] or z < lo[2] or z > hi[2]:
             continue
-        for k in range(inj.shape[0]):
-            dx = x - inj[k, 0]
-            dy = y - inj[k, 1]
-            dz = z - inj[k, 2]
+        near[m] = p
+        m += 1
+    for k in range(inj.shape[0]):
+        for q in range(m - 1, -1, -1):
+            p = near[q]
+            dx = pos[p, 0] - inj[k, 0]
+            dy = pos[p, 1] - inj[k, 1]
+            dz = pos[p, 2] - inj[k, 2]
             if dx * dx + dy * dy + dz * dz < r2max:
                 out[k] = 1.0
+                break
     return out
 
 
