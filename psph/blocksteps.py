@@ -293,8 +293,12 @@ def substep(sim, dt_limit=None) -> float:
     nxt = dom.min(float(s["tick_end"].min()) if s.n else math.inf)
     T1 = int(nxt) if math.isfinite(nxt) else 1 << K
     dt = (T1 - T) * unit
-    move = ~s["fixed"]
-    s["position"][move] += s["velocity"][move] * dt
+    fixed = s["fixed"]
+    if fixed.any():
+        move = ~fixed
+        s["position"][move] += s["velocity"][move] * dt
+    else:
+        s["position"] += s["velocity"] * dt
     dom.wrap(s["position"])
     dom.migrate(s)
     c["block_tick"] = T1
@@ -309,10 +313,14 @@ def substep(sim, dt_limit=None) -> float:
     # 3. forces at T' for the active particles, everything predicted to T'
     active = s["tick_end"] == T1
     tau = clock.predict_tau(sim)
-    move = ~s["fixed"]
-    v_pred = s["velocity"].copy()
-    v_pred[move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
-                                 sim.frame_rotation, tau[move])
+    fixed = s["fixed"]
+    if fixed.any():
+        move = ~fixed
+        v_pred = s["velocity"].copy()
+        v_pred[move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
+                                     sim.frame_rotation, tau[move])
+    else:
+        v_pred = kick_velocity(s["velocity"], s["acceleration"], sim.frame_rotation, tau)
     u_pred = s["internal_energy"] + s["du_dt"] * tau
     # idle particles' densities, predicted from the rate between their last two
     # evaluations (a stale density makes the forces, energy and momentum errors

@@ -24,6 +24,7 @@ Fixed (wall) particles keep their position and velocity (:mod:`psph.boundaries.w
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from psph.boundaries.walls import wall_impulse
 
@@ -36,6 +37,11 @@ def kick_velocity(v: np.ndarray, a: np.ndarray, omega: float, tau: float) -> np.
         tau = np.asarray(tau, dtype=float)
         if omega == 0.0:
             return v + a * tau[:, None]
+        # block steps: one loop instead of a dozen array passes (the same expressions,
+        # so the same bits)
+        return _kick_rows_rotating(np.ascontiguousarray(v, dtype=float),
+                                   np.ascontiguousarray(a, dtype=float), float(omega),
+                                   np.ascontiguousarray(tau))
     if omega == 0.0:
         return v + a * tau
     b = omega * tau
@@ -46,6 +52,23 @@ def kick_velocity(v: np.ndarray, a: np.ndarray, omega: float, tau: float) -> np.
     out[:, 0] = (cx + b * cy) * inv
     out[:, 1] = (cy - b * cx) * inv
     out[:, 2] = v[:, 2] + tau * a[:, 2]
+    return out
+
+
+@njit(cache=True)
+def _kick_rows_rotating(v, a, omega, tau):
+    """:func:`kick_velocity` of a rotating frame with one tau per row, row by row."""
+    n = v.shape[0]
+    out = np.empty((n, 3))
+    for i in range(n):
+        t = tau[i]
+        b = omega * t
+        cx = v[i, 0] + t * a[i, 0] + b * v[i, 1]
+        cy = v[i, 1] + t * a[i, 1] - b * v[i, 0]
+        inv = 1.0 / (1.0 + b * b)
+        out[i, 0] = (cx + b * cy) * inv
+        out[i, 1] = (cy - b * cx) * inv
+        out[i, 2] = v[i, 2] + t * a[i, 2]
     return out
 
 
