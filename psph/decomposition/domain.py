@@ -179,15 +179,21 @@ class MPIDomain:
         self.comm_seconds += MPI.Wtime() - t0
         return out
 
-    def ghost_import(self, fields: dict, cutoff: float) -> dict:
-        """Exchange 1: every particle and image within the cutoff of this rank's box."""
+    def ghost_import(self, fields: dict, cutoff: float, send=None) -> dict:
+        """Exchange 1: every particle and image within the cutoff of this rank's box.
+
+        ``send``: a mask of the owned rows that may be sent (default all): the ghosts are
+        those of all rows with the others left out, in the same order."""
         d = self.dim
         pos = fields["position"]
         t0 = MPI.Wtime()
-        plan = ghost_exchange_plan(self.comm, self.tree, pos[:, :d], cutoff * (1.0 + GHOST_MARGIN),
-                                   self.period[:d])
-        self._ghost_rows = (plan.send_indices, plan.send_counts, plan.recv_counts)
-        rows = {k: np.asarray(v)[plan.send_indices] for k, v in fields.items()}
+        sub = None if send is None else np.flatnonzero(send)
+        plan = ghost_exchange_plan(self.comm, self.tree,
+                                   pos[:, :d] if sub is None else pos[sub, :d],
+                                   cutoff * (1.0 + GHOST_MARGIN), self.period[:d])
+        idx = plan.send_indices if sub is None else sub[plan.send_indices]
+        self._ghost_rows = (idx, plan.send_counts, plan.recv_counts)
+        rows = {k: np.asarray(v)[idx] for k, v in fields.items()}
         # the same x + L as SerialDomain.ghost_import: bitwise equal images
         rows["position"][:, :d] += plan.send_shifts
         out = self._exchange(rows, plan.send_counts, plan.recv_counts)

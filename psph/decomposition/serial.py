@@ -42,15 +42,22 @@ class SerialDomain:
         """Put positions on periodic axes back into [lo, hi)."""
         wrap_periodic(pos, self.box_lo, self.period, self.periodic)
 
-    def ghost_import(self, fields: dict, cutoff: float) -> dict:
-        """Ghost copies of the owned fields (positions shifted by the period)."""
+    def ghost_import(self, fields: dict, cutoff: float, send=None) -> dict:
+        """Ghost copies of the owned fields (positions shifted by the period).
+
+        ``send``: a mask of the owned rows that may be imaged (default all); the ghosts are
+        those of all rows with the others left out, in the same order."""
         if not self.periodic.any():
             self._src = np.zeros(0, dtype=np.int64)
             return {k: v[:0] for k, v in fields.items()}
         pos = fields["position"]
-        idx, shifts = ghost_candidates(pos[:, : self.dim], self.box_lo[: self.dim],
+        rows = None if send is None else np.flatnonzero(send)
+        idx, shifts = ghost_candidates(pos[:, : self.dim] if rows is None else
+                                       pos[rows, : self.dim], self.box_lo[: self.dim],
                                        self.box_hi[: self.dim], cutoff,
                                        self.period[: self.dim])
+        if rows is not None:
+            idx = rows[idx]
         self._src = idx
         out = {k: v[idx] for k, v in fields.items()}
         p = out["position"]

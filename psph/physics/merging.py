@@ -98,26 +98,30 @@ class Merging(Term):
         if not hmax > 0:
             return
         owned = {k: s[k] for k in GHOST_FIELDS}
+        radius = 2.0 * self.fraction * hmax
         if sim.block is not None:
             # block steps: only particles whose steps end now merge (their states are
-            # at the same time); the others are left out like walls
+            # at the same time); the others are left out like walls, and neither they nor
+            # walls are imported or searched (excluded rows never pair: the same pairs)
             owned["fixed"] = s["fixed"] | ~sim.at_step_end()
-        ghosts = sim.domain.ghost_import(owned, 2.0 * self.fraction * hmax)
-        ext = {k: np.concatenate((owned[k], ghosts[k])) for k in GHOST_FIELDS}
-        if sim.block is not None:
-            # only the few particles at a step end take part: search among them alone
-            # (excluded rows never pair, so the pairs are the same)
-            keep = np.flatnonzero(~ext["fixed"])
-            sub = mutual_pairs(ext["position"][keep], ext["smoothing_length"][keep],
-                               ext["ids"][keep], ext["fixed"][keep], self.fraction, sim.dim)
-            pairs = keep[sub]
+            mine = np.flatnonzero(~owned["fixed"])
+            ghosts = sim.domain.ghost_import(owned, radius, send=~owned["fixed"])
+            ext = {k: np.concatenate((owned[k][mine], ghosts[k])) for k in GHOST_FIELDS}
         else:
-            pairs = mutual_pairs(ext["position"], ext["smoothing_length"], ext["ids"],
-                                 ext["fixed"], self.fraction, sim.dim)
+            mine = None
+            ghosts = sim.domain.ghost_import(owned, radius)
+            ext = {k: np.concatenate((owned[k], ghosts[k])) for k in GHOST_FIELDS}
+        pairs = mutual_pairs(ext["position"], ext["smoothing_length"], ext["ids"],
+                             ext["fixed"], self.fraction, sim.dim)
+        n_mine = s.n if mine is None else mine.size  # ext's first n_mine rows are owned
         a, b = pairs[:, 0], pairs[:, 1]
-        write = a[a < s.n]                       # this rank owns the lower id: the survivor
-        partner = b[a < s.n]
-        drop = b[b < s.n]                        # this rank owns the higher id: removed
+        write = a[a < n_mine]                    # this rank owns the lower id: the survivor
+        partner = b[a < n_mine]
+        drop = b[b < n_mine]                     # this rank owns the higher id: removed
+        if mine is not None:
+            write_row, drop = mine[write], mine[drop]
+        else:
+            write_row = write
         merged = sim.domain.sum(np.array([float(write.size)]))[0]
         if not merged:
             return
@@ -125,10 +129,10 @@ class Merging(Term):
             rows_a = {k: ext[k][write] for k in GHOST_FIELDS}
             rows_b = {k: ext[k][partner] for k in GHOST_FIELDS}
             x, v, m, u = merged_state(rows_a, rows_b, sim.potential)
-            s["position"][write] = x
-            s["velocity"][write] = v
-            s["mass"][write] = m
-            s["internal_energy"][write] = u
+            s["position"][write_row] = x
+            s["velocity"][write_row] = v
+            s["mass"][write_row] = m
+            s["internal_energy"][write_row] = u
         if drop.size:
             mask = np.zeros(s.n, dtype=bool)
             mask[drop] = True
