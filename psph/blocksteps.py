@@ -107,8 +107,9 @@ def levels_for(dt, delta: float, levels: int) -> np.ndarray:
     dt = np.asarray(dt, dtype=float)
     with np.errstate(divide="ignore"):
         guess = np.ceil(np.log2(delta / dt))
-    lev = np.clip(np.nan_to_num(guess, nan=0.0, posinf=levels + 1, neginf=0.0),
-                  0, levels + 1).astype(np.int64)
+    if not np.isfinite(guess).all():  # (nan_to_num costs as much as the rest)
+        guess = np.nan_to_num(guess, nan=0.0, posinf=levels + 1, neginf=0.0)
+    lev = np.clip(guess, 0, levels + 1).astype(np.int64)
     # exact powers of two settle the rounding of log2 either way
     too_long = np.ldexp(delta, -lev) > dt
     lev[too_long] += 1
@@ -376,6 +377,12 @@ def _kick_rows(sim, rows, tau) -> None:
     """Half kicks of length ``tau`` (one per row) of ``rows``; fixed particles keep their
     velocity and the walls take up m a tau (a global sum, as in the global kick)."""
     s = sim.store
+    if not sim.walls:
+        # no wall anywhere: every row moves, and the walls' sum (of zeros) is skipped
+        s["velocity"][rows] = kick_velocity(s["velocity"][rows], s["acceleration"][rows],
+                                            sim.frame_rotation, tau)
+        s["internal_energy"][rows] += s["du_dt"][rows] * tau
+        return
     fixed = s["fixed"][rows]
     f = rows[fixed]
     local = np.sum(s["mass"][f, None] * s["acceleration"][f] * tau[fixed][:, None], axis=0) \

@@ -255,6 +255,9 @@ class Simulation:
             store = domain.distribute(store)
         self.domain = domain
         self.store = store
+        #: some rank holds fixed (wall) particles; none is ever created later, so without
+        #: them at the start the block kicks skip the walls' impulse (a global sum of zeros)
+        self.walls = bool(self.domain.max(float(store["fixed"].any()) if store.n else 0.0))
         self.terms = build_terms(scene)
         t = scene.time
         #: the block time-step hierarchy (psph.blocksteps), or None: one global step
