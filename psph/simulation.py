@@ -598,7 +598,9 @@ class Simulation:
                 f"than a periodic length of the box ({exc}): the smoothing lengths have "
                 "grown to the box size; enlarge the periodic box (more particles) or lower "
                 "kernel.eta") from None
-        ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned}
+        # (no ghosts, as in a serial run without periodic axes: no copies)
+        ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned} \
+            if len(ghosts["position"]) else owned
         try:
             grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
                                    self.physics.cells_per_cutoff,
