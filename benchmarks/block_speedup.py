@@ -5,12 +5,15 @@
 Loads the run's newest valid checkpoint, and for each mode (global step, block
 steps) starts a fresh simulation from it (forces recomputed, so both start
 from the same state) on one rank, advances it by ``--span`` of simulated time,
-and reports the wall time, the steps (substeps) taken, the force evaluations
+and reports the wall and CPU time, the steps (substeps) taken, the force evaluations
 per particle (active particle updates / N), the energy change of the gas
 present, and the level histogram at the end.  Figures are printed and written
 to ``benchmarks/results/block_speedup_<run>.json``; the ratio of the two
 wall times is the speed-up.  Runs the modes alternately ``--repeat`` times and
-reports medians (the machine may be shared).
+reports medians (the machine may be shared).  ``--save PREFIX`` writes each mode's end
+state of the last repeat (every per-particle field, sorted by id) to
+``PREFIX_global.npz`` and ``PREFIX_block.npz``, for bitwise comparisons between two
+versions of the code (run the script from each version's tree with PYTHONPATH=.).
 """
 from __future__ import annotations
 
@@ -51,14 +54,16 @@ def advance(sim, span):
     e0 = sim.totals()
     steps = 0
     t0 = time.perf_counter()
+    c0 = time.process_time()
     while sim.time < t_end * (1 - 1e-12):
         sim.step(t_end - sim.time)
         steps += 1
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     e1 = sim.totals()
     c = sim.counters
     updates = int(c.get("block_active", 0)) if sim.block is not None else steps * sim.store.n
-    out = {"wall_s": wall, "steps": steps, "n_end": sim.store.n,
+    out = {"wall_s": wall, "cpu_s": cpu, "steps": steps, "n_end": sim.store.n,
            "updates_per_particle": updates / max(sim.store.n, 1),
            "energy_change_of_gas": (e1["total"] - e0["total"]) / abs(e0["total"])}
     if sim.block is not None:
@@ -68,11 +73,18 @@ def advance(sim, span):
     return out
 
 
+def save_state(sim, path):
+    s = sim.store
+    by_id = np.argsort(s["ids"], kind="stable")
+    np.savez(path, time=sim.time, **{f: s[f][by_id] for f in s.field_names})
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run")
     ap.add_argument("--span", type=float, default=2e-3)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--save", metavar="PREFIX")
     args = ap.parse_args(argv)
     path = newest_valid_checkpoint(args.run)
     ck = read_checkpoint(path)
@@ -82,12 +94,17 @@ def main(argv=None):
             sim = start(ck, mode == "block")
             runs[mode].append(advance(sim, args.span))
             print(mode, runs[mode][-1], flush=True)
+            if args.save:
+                save_state(sim, f"{args.save}_{mode}.npz")
     med = {m: float(np.median([r["wall_s"] for r in rs])) for m, rs in runs.items()}
+    med_cpu = {m: float(np.median([r["cpu_s"] for r in rs])) for m, rs in runs.items()}
     result = {"run": args.run, "checkpoint": path, "time": ck.time, "n": ck.n_total,
               "span": args.span, "machine": f"{platform.node()} {platform.processor()} "
               f"{os.cpu_count()} cpus", "runs": runs, "median_wall_s": med,
-              "speedup": med["global"] / med["block"]}
-    print(f"speed-up (median wall, global / block): {result['speedup']:.2f}")
+              "median_cpu_s": med_cpu, "speedup": med["global"] / med["block"],
+              "speedup_cpu": med_cpu["global"] / med_cpu["block"]}
+    print(f"speed-up (median wall, global / block): {result['speedup']:.2f}; "
+          f"in CPU time {result['speedup_cpu']:.2f}")
     os.makedirs(RESULTS, exist_ok=True)
     name = os.path.basename(os.path.normpath(args.run))
     with open(os.path.join(RESULTS, f"block_speedup_{name}.json"), "w") as f:
