@@ -121,3 +121,36 @@ def test_order_of_ids_inside_a_cell_decides_summation_order():
     perm = np.random.default_rng(0).permutation(200)
     g2 = build_cell_grid(pos[perm], ids[perm], 0.1, 2)
     assert np.array_equal(ids[g1.order], ids[perm][g2.order])
+
+
+def lexsort_grid(pos, ids, cell_size, dim):
+    """The grid's (cell, id) order, cell starts and coordinates the plain numpy way."""
+    coord = np.zeros((len(pos), 3), dtype=np.int64)
+    coord[:, :dim] = np.floor(pos[:, :dim] / cell_size).astype(np.int64)
+    lo = coord.min(axis=0)
+    dims = coord.max(axis=0) - lo + 1
+    rel = coord - lo
+    lin = (rel[:, 2] * dims[1] + rel[:, 1]) * dims[0] + rel[:, 0]
+    order = np.lexsort((ids, lin))
+    start = np.concatenate(([0], np.cumsum(np.bincount(lin, minlength=int(np.prod(dims))))))
+    return order, start, rel[order], dims, lo
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("spread", [1.0, 0.02])  # sparse cells; crowded ones (> 64 rows)
+def test_grid_sort_equals_numpy_lexsort(dim, spread):
+    # given points with repeated ids and repeated positions (periodic images), in any order
+    rng = np.random.default_rng(dim)
+    n = 1500
+    pos = np.zeros((n, 3))
+    pos[:, :dim] = rng.normal(size=(n, dim)) * spread
+    pos[:300] = pos[300:600]
+    ids = rng.permutation(n)
+    ids[:300] = ids[300:600]
+    # when the grid sorts them, then it gives numpy's stable (cell, id) order exactly
+    grid = build_cell_grid(pos, ids, 0.1, dim)
+    order, start, coord, dims, lo = lexsort_grid(pos, ids, 0.1, dim)
+    assert np.array_equal(grid.order, order)
+    assert np.array_equal(grid.cell_start, start)
+    assert np.array_equal(grid.cell_coord, coord)
+    assert np.array_equal(grid.dims, dims) and np.array_equal(grid.lo, lo)
