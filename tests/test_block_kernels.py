@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from psph.boundaries.injection import occupied_injectors
+from psph.boundaries.injection import occupied_injectors, occupied_injectors_hinted
 from psph.integrate import kick_velocity
 
 
@@ -43,3 +43,26 @@ def test_occupied_injectors_equals_brute_force():
     got = occupied_injectors(pos, inj, radius, lo, hi)
     assert 0 < expect.sum() < len(inj)
     assert np.array_equal(got, expect)
+
+
+@pytest.mark.parametrize("sorted_ids", [True, False])
+def test_occupant_hints_only_shorten_the_search(sorted_ids):
+    # given particles near injectors, and hints that are right, stale or missing
+    rng = np.random.default_rng(3)
+    inj = np.zeros((40, 3))
+    inj[:, 0] = np.linspace(0.0, 1.0, 40)
+    radius = 0.01
+    lo, hi = inj.min(axis=0) - radius, inj.max(axis=0) + radius
+    ids = np.arange(300) * 3 if sorted_ids else rng.permutation(300) * 3
+    hint = np.full(40, -1, dtype=np.int64)
+    for step in range(4):
+        pos = rng.uniform(-0.1, 1.1, size=(300, 3)) * [1.0, 0.05, 0.05]
+        hint[::7] = rng.integers(-1, 900, size=hint[::7].size)   # stale and unknown ids
+        # when searched with the hints, then the occupancy is that without them
+        got = occupied_injectors_hinted(pos, ids, inj, radius, lo, hi, hint)
+        assert np.array_equal(got, occupied_injectors(pos, inj, radius, lo, hi))
+        # and each occupied injector's hint names a particle within the radius
+        for k in np.flatnonzero(got):
+            if hint[k] >= 0:
+                p = int(np.flatnonzero(ids == hint[k])[0])
+                assert np.sum((pos[p] - inj[k]) ** 2) < radius * radius

@@ -78,6 +78,54 @@ def occupied_injectors(pos, inj, radius, lo, hi):
     return out
 
 
+@njit(cache=True)
+def occupied_injectors_hinted(pos, ids, inj, radius, lo, hi, hint):
+    """:func:`occupied_injectors`, trying first each injector's last occupant.
+
+    ``hint[k]`` is the id of a particle found within ``radius`` of injector k at the
+    last call (-1: none), updated here.  The hint only shortens the search: a particle
+    within the radius occupies the injector whoever it is, and without one the search
+    is :func:`occupied_injectors`' own, so the result is the same.  The rows are
+    looked up by a binary search of ``ids`` (ascending in a store); where they are
+    not, the lookup misses and the search runs.
+    """
+    n = pos.shape[0]
+    out = np.zeros(inj.shape[0])
+    r2max = radius * radius
+    near = np.empty(n, dtype=np.int64)
+    m = 0
+    for p in range(n):
+        x = pos[p, 0]
+        y = pos[p, 1]
+        z = pos[p, 2]
+        if x < lo[0] or x > hi[0] or y < lo[1] or y > hi[1] or z < lo[2] or z > hi[2]:
+            continue
+        near[m] = p
+        m += 1
+    for k in range(inj.shape[0]):
+        h = hint[k]
+        if h >= 0:
+            p = np.searchsorted(ids, h)
+            if p < n and ids[p] == h:
+                dx = pos[p, 0] - inj[k, 0]
+                dy = pos[p, 1] - inj[k, 1]
+                dz = pos[p, 2] - inj[k, 2]
+                if dx * dx + dy * dy + dz * dz < r2max:
+                    out[k] = 1.0
+                    continue
+        hint[k] = -1
+        for q in range(m - 1, -1, -1):
+            p = near[q]
+            dx = pos[p, 0] - inj[k, 0]
+            dy = pos[p, 1] - inj[k, 1]
+            dz = pos[p, 2] - inj[k, 2]
+            if dx * dx + dy * dy + dz * dz < r2max:
+                out[k] = 1.0
+                hint[k] = ids[p]
+                break
+    return out
+
+
 class Injection(Term):
     """``[injection] enabled = true``: the L1 cone of injectors."""
 
@@ -94,6 +142,9 @@ class Injection(Term):
         self.h_min = float(h_min)
         self._lo = self.points.min(axis=0) - self.h_min
         self._hi = self.points.max(axis=0) + self.h_min
+        #: per injector, the id of the particle last found occupying it (a search
+        #: shortcut only: occupied_injectors_hinted)
+        self._occupant = np.full(len(self.points), -1, dtype=np.int64)
 
     @property
     def n_injectors(self) -> int:
@@ -121,8 +172,9 @@ class Injection(Term):
         """Fill every free injector (one event per step with at least one free)."""
         self.count("boundary")
         s = sim.store
-        occ = occupied_injectors(np.ascontiguousarray(s["position"]), self.points, self.h_min,
-                                 self._lo, self._hi)
+        occ = occupied_injectors_hinted(np.ascontiguousarray(s["position"]), s["ids"],
+                                        self.points, self.h_min, self._lo, self._hi,
+                                        self._occupant)
         free = sim.domain.sum(occ) == 0.0
         nfree = int(free.sum())
         if not nfree:
