@@ -107,8 +107,9 @@ def levels_for(dt, delta: float, levels: int) -> np.ndarray:
     dt = np.asarray(dt, dtype=float)
     with np.errstate(divide="ignore"):
         guess = np.ceil(np.log2(delta / dt))
-    lev = np.clip(np.nan_to_num(guess, nan=0.0, posinf=levels + 1, neginf=0.0),
-                  0, levels + 1).astype(np.int64)
+    if not np.isfinite(guess).all():  # (nan_to_num costs as much as the rest)
+        guess = np.nan_to_num(guess, nan=0.0, posinf=levels + 1, neginf=0.0)
+    lev = np.clip(guess, 0, levels + 1).astype(np.int64)
     # exact powers of two settle the rounding of log2 either way
     too_long = np.ldexp(delta, -lev) > dt
     lev[too_long] += 1
@@ -298,8 +299,12 @@ def substep(sim, dt_limit=None) -> float:
     nxt = dom.min(float(s["tick_end"].min()) if s.n else math.inf)
     T1 = int(nxt) if math.isfinite(nxt) else 1 << K
     dt = (T1 - T) * unit
-    move = ~s["fixed"]
-    s["position"][move] += s["velocity"][move] * dt
+    fixed = s["fixed"]
+    if fixed.any():
+        move = ~fixed
+        s["position"][move] += s["velocity"][move] * dt
+    else:
+        s["position"] += s["velocity"] * dt
     dom.wrap(s["position"])
     dom.migrate(s)
     c["block_tick"] = T1
@@ -314,10 +319,14 @@ def substep(sim, dt_limit=None) -> float:
     # 3. forces at T' for the active particles, everything predicted to T'
     active = s["tick_end"] == T1
     tau = clock.predict_tau(sim)
-    move = ~s["fixed"]
-    v_pred = s["velocity"].copy()
-    v_pred[move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
-                                 sim.frame_rotation, tau[move])
+    fixed = s["fixed"]
+    if fixed.any():
+        move = ~fixed
+        v_pred = s["velocity"].copy()
+        v_pred[move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
+                                     sim.frame_rotation, tau[move])
+    else:
+        v_pred = kick_velocity(s["velocity"], s["acceleration"], sim.frame_rotation, tau)
     u_pred = s["internal_energy"] + s["du_dt"] * tau
     # idle particles' densities, predicted from the rate between their last two
     # evaluations (a stale density makes the forces, energy and momentum errors
@@ -373,6 +382,12 @@ def _kick_rows(sim, rows, tau) -> None:
     """Half kicks of length ``tau`` (one per row) of ``rows``; fixed particles keep their
     velocity and the walls take up m a tau (a global sum, as in the global kick)."""
     s = sim.store
+    if not sim.walls:
+        # no wall anywhere: every row moves, and the walls' sum (of zeros) is skipped
+        s["velocity"][rows] = kick_velocity(s["velocity"][rows], s["acceleration"][rows],
+                                            sim.frame_rotation, tau)
+        s["internal_energy"][rows] += s["du_dt"][rows] * tau
+        return
     fixed = s["fixed"][rows]
     f = rows[fixed]
     local = np.sum(s["mass"][f, None] * s["acceleration"][f] * tau[fixed][:, None], axis=0) \

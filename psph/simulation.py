@@ -255,6 +255,9 @@ class Simulation:
             store = domain.distribute(store)
         self.domain = domain
         self.store = store
+        #: some rank holds fixed (wall) particles; none is ever created later, so without
+        #: them at the start the block kicks skip the walls' impulse (a global sum of zeros)
+        self.walls = bool(self.domain.max(float(store["fixed"].any()) if store.n else 0.0))
         self.terms = build_terms(scene)
         t = scene.time
         #: the block time-step hierarchy (psph.blocksteps), or None: one global step
@@ -595,7 +598,9 @@ class Simulation:
                 f"than a periodic length of the box ({exc}): the smoothing lengths have "
                 "grown to the box size; enlarge the periodic box (more particles) or lower "
                 "kernel.eta") from None
-        ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned}
+        # (no ghosts, as in a serial run without periodic axes: no copies)
+        ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned} \
+            if len(ghosts["position"]) else owned
         try:
             grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
                                    self.physics.cells_per_cutoff,
@@ -609,7 +614,8 @@ class Simulation:
         inv = np.empty_like(grid.order)
         inv[grid.order] = np.arange(grid.order.size)
         where = inv[: s.n]
-        perm = np.argsort(where, kind="stable")
+        # the owned rows in sorted order (argsort(where), without the sort)
+        perm = grid.order[grid.order < s.n]
         return ghosts, grid, srt, where, perm
 
     def _adaptive_reach(self) -> None:
