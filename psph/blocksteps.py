@@ -189,8 +189,8 @@ class BlockClock:
             woken |= w[:n_owned]
         if woken.any():
             self._shorten(sim, woken)
-            sim.counters["block_woken"] = int(sim.counters.get("block_woken", 0)) + \
-                int(woken.sum())
+        # counted over the ranks at the substep's close, in the active count's reduction
+        self.woken_here = int(woken.sum())
         return active | woken
 
     @staticmethod
@@ -352,7 +352,13 @@ def substep(sim, dt_limit=None) -> float:
     s["tick_start"][rows] = T1
     sim.block_dt_limits(rows)
     c["block_substeps"] = int(c.get("block_substeps", 0)) + 1
-    c["block_active"] = int(c.get("block_active", 0)) + int(dom.sum(np.array([rows.size]))[0])
+    # one reduction for both counters: every rank's, so a checkpoint holds the same
+    # figures on any rank count
+    total = dom.sum(np.array([rows.size, getattr(clock, "woken_here", 0)], dtype=np.float64))
+    c["block_active"] = int(c.get("block_active", 0)) + int(total[0])
+    if total[1]:
+        c["block_woken"] = int(c.get("block_woken", 0)) + int(total[1])
+    clock.woken_here = 0
     if T1 == 1 << K:
         # the cycle's end: everyone is synchronised; the ticks start again at 0
         sim.time = c["block_t0"] + float(c["block_delta"])

@@ -118,5 +118,11 @@ def test_block_steps_bitwise_on_1_2_3_ranks_and_resumed_inside_a_cycle(tmp_path,
     assert ref[0].time == end
     for p in (2, 3):
         assert_same(ref, last_snapshot(tmp_path / f"p{p}"))
+    # and so are the open-system and block counters of the last checkpoint (the wake-ups
+    # and active updates are sums over the ranks)
+    counted = [k for k in c if k.endswith("_count") or k in ("block_woken", "block_active")]
+    for p in (2, 3):
+        other = newest_checkpoint_counters(tmp_path / f"p{p}")
+        assert {k: other.get(k) for k in counted} == {k: c[k] for k in counted}, p
     # stopped inside a cycle on 3 ranks, resumed on 2: the straight run's bits
     assert_same(ref, last_snapshot(half))
