@@ -525,6 +525,14 @@ def _adaptive_checks(d: dict, source: str) -> None:
         raise SceneError(f"{source}: [kernel] smoothing = 'adaptive' with [time] block_steps "
                          "= true: adaptive h runs with one global time step; set "
                          "time.block_steps = false")
+    if d["physics"]["viscosity"] != "none":
+        # its pair terms take particle i's h: under adaptive h the pair force would not
+        # be antisymmetric (momentum off by 0.5 % of the force scale on a 0.4 dx jittered
+        # lattice, docs/method.md)
+        raise SceneError(f"{source}: [kernel] smoothing = 'adaptive' with [physics] viscosity "
+                         f"= {d['physics']['viscosity']!r}: the physical viscosity runs with "
+                         "constant h only (its pair terms are not symmetrised in h); use a "
+                         "constant-h scheme (sph, gasper) or set physics.viscosity = 'none'")
 
 
 def _switch_checks(d: dict, source: str) -> None:

@@ -304,6 +304,8 @@ def test_schemes_asph_and_asph_gradh_set_the_adaptive_keys_and_keys_override():
     (["kernel.type=gaussian"], "adaptive h needs a compact kernel"),
     (["kernel.self_term=exclude"], "self term included"),
     (["time.block_steps=true"], "one global time step"),
+    (["physics.viscosity=constant", "physics.nu=0.01"],
+     "viscosity = 'constant': the physical viscosity runs with constant h only"),
     (["kernel.h_tolerance=0"], "h_tolerance = 0"),
     (["kernel.h_iterations=0"], "h_iterations = 0"),
     (["kernel.adaptive_form=gradh"], "accepted values are 'symmetrised', 'grad_h'"),
