@@ -49,13 +49,8 @@ def cone_points(apex, aperture_deg: float, length: float, spacing: float, dim: i
 
 
 @njit(cache=True)
-def occupied_injectors(pos, inj, radius, lo, hi):
-    """1.0 for each injector with a particle of ``pos`` closer than ``radius``, else 0.0."""
-    out = np.zeros(inj.shape[0])
-    r2max = radius * radius
-    # the particles inside the injectors' box, then each injector's search stops at its
-    # first occupant (most injectors are occupied most of the time), searching from the
-    # last rows (the newest particles, injected there, come last)
+def rows_in_box(pos, lo, hi):
+    """The rows of ``pos`` inside the box [lo, hi] (ascending) and their number."""
     near = np.empty(pos.shape[0], dtype=np.int64)
     m = 0
     for p in range(pos.shape[0]):
@@ -66,6 +61,18 @@ def occupied_injectors(pos, inj, radius, lo, hi):
             continue
         near[m] = p
         m += 1
+    return near, m
+
+
+@njit(cache=True)
+def occupied_injectors(pos, inj, radius, lo, hi):
+    """1.0 for each injector with a particle of ``pos`` closer than ``radius``, else 0.0."""
+    out = np.zeros(inj.shape[0])
+    r2max = radius * radius
+    # the particles inside the injectors' box, then each injector's search stops at its
+    # first occupant (most injectors are occupied most of the time), searching from the
+    # last rows (the newest particles, injected there, come last)
+    near, m = rows_in_box(pos, lo, hi)
     for k in range(inj.shape[0]):
         for q in range(m - 1, -1, -1):
             p = near[q]
@@ -92,16 +99,7 @@ def occupied_injectors_hinted(pos, ids, inj, radius, lo, hi, hint):
     n = pos.shape[0]
     out = np.zeros(inj.shape[0])
     r2max = radius * radius
-    near = np.empty(n, dtype=np.int64)
-    m = 0
-    for p in range(n):
-        x = pos[p, 0]
-        y = pos[p, 1]
-        z = pos[p, 2]
-        if x < lo[0] or x > hi[0] or y < lo[1] or y > hi[1] or z < lo[2] or z > hi[2]:
-            continue
-        near[m] = p
-        m += 1
+    near, m = rows_in_box(pos, lo, hi)
     for k in range(inj.shape[0]):
         h = hint[k]
         if h >= 0:
