@@ -136,8 +136,9 @@ SCHEMA = {
         "self_term": Key(str, "auto", choices=("auto", "include", "exclude", "volume",
                                                 "shepard"),
                          doc="summation density self term; auto: included, and for "
-                             "GASPHER 'shepard' ('volume' with cutoff < 4, block steps or a "
-                             "neighbour cap; 'exclude' with the printed 1D normalisation); "
+                             "GASPHER 'shepard' ('volume' with cutoff < 4, block steps, a "
+                             "neighbour cap or the printed 2D/3D normalisation; 'exclude' "
+                             "with the printed 1D normalisation); "
                              "exclude: the paper's j != i; volume: GASPHER's self-consistent "
                              "self term; shepard: GASPHER's sum over the sum of the "
                              "neighbours' cubic-spline volumes"),
@@ -596,8 +597,8 @@ def _resolve_self_term(d: dict) -> None:
     form that reads a uniform gas best among those the scene allows (docs/method.md):
     the Shepard normalisation; the volume self term where Shepard cannot run (a
     cutoff below 4 h, where the cubic spline's volumes at 2 h do not fit, block time
-    steps, a neighbour cap); the paper's exclusion with the printed 1D normalisation,
-    whose kernel neither correction assumes.
+    steps, a neighbour cap, the printed normalisation in 2D/3D); the paper's exclusion
+    with the printed 1D normalisation, whose kernel neither correction assumes.
     """
     k = d["kernel"]
     if k["self_term"] != "auto":
@@ -606,7 +607,8 @@ def _resolve_self_term(d: dict) -> None:
         k["self_term"] = "include"
     elif k["normalisation"] == "printed" and d["scene"]["dimension"] == 1:
         k["self_term"] = "exclude"
-    elif k["cutoff"] < 4.0 or d["time"]["block_steps"] or k["neighbour_cap"]:
+    elif k["cutoff"] < 4.0 or d["time"]["block_steps"] or k["neighbour_cap"] \
+            or k["normalisation"] == "printed":
         k["self_term"] = "volume"
     else:
         k["self_term"] = "shepard"

@@ -70,6 +70,7 @@ def auto(kernel, dim=3, **sections):
     ({"type": "gasper"}, 3, {"time": {"block_steps": True}}, "volume"),
     ({"type": "gasper", "neighbour_cap": 40}, 3, {}, "volume"),
     ({"type": "gasper", "normalisation": "printed"}, 1, {}, "exclude"),
+    ({"type": "gasper", "normalisation": "printed"}, 3, {}, "volume"),
     ({"scheme": "gasper_paper"}, 3, {}, "exclude"),
     ({"type": "gasper", "self_term": "volume"}, 3, {}, "volume"),
     ({"type": "cubic"}, 3, {}, "include"),
