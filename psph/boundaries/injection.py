@@ -65,6 +65,20 @@ def rows_in_box(pos, lo, hi):
 
 
 @njit(cache=True)
+def first_occupant(pos, near, m, inj, k, r2max):
+    """The first of the rows ``near[:m]``, newest (last) first, closer to injector k than
+    sqrt(r2max); -1 if none."""
+    for q in range(m - 1, -1, -1):
+        p = near[q]
+        dx = pos[p, 0] - inj[k, 0]
+        dy = pos[p, 1] - inj[k, 1]
+        dz = pos[p, 2] - inj[k, 2]
+        if dx * dx + dy * dy + dz * dz < r2max:
+            return p
+    return -1
+
+
+@njit(cache=True)
 def occupied_injectors(pos, inj, radius, lo, hi):
     """1.0 for each injector with a particle of ``pos`` closer than ``radius``, else 0.0."""
     out = np.zeros(inj.shape[0])
@@ -74,14 +88,8 @@ def occupied_injectors(pos, inj, radius, lo, hi):
     # last rows (the newest particles, injected there, come last)
     near, m = rows_in_box(pos, lo, hi)
     for k in range(inj.shape[0]):
-        for q in range(m - 1, -1, -1):
-            p = near[q]
-            dx = pos[p, 0] - inj[k, 0]
-            dy = pos[p, 1] - inj[k, 1]
-            dz = pos[p, 2] - inj[k, 2]
-            if dx * dx + dy * dy + dz * dz < r2max:
-                out[k] = 1.0
-                break
+        if first_occupant(pos, near, m, inj, k, r2max) >= 0:
+            out[k] = 1.0
     return out
 
 
@@ -112,15 +120,10 @@ def occupied_injectors_hinted(pos, ids, inj, radius, lo, hi, hint):
                     out[k] = 1.0
                     continue
         hint[k] = -1
-        for q in range(m - 1, -1, -1):
-            p = near[q]
-            dx = pos[p, 0] - inj[k, 0]
-            dy = pos[p, 1] - inj[k, 1]
-            dz = pos[p, 2] - inj[k, 2]
-            if dx * dx + dy * dy + dz * dz < r2max:
-                out[k] = 1.0
-                hint[k] = ids[p]
-                break
+        p = first_occupant(pos, near, m, inj, k, r2max)
+        if p >= 0:
+            out[k] = 1.0
+            hint[k] = ids[p]
     return out
 
 
