@@ -319,6 +319,21 @@ def box_plots(box_runs, quick):
     return out
 
 
+def _all_box_runs(rows, box_runs):
+    """This run's box directories and those of the earlier rows still on disk, in the
+    order of ``SCHEMES``."""
+    found = dict(box_runs)
+    for r in rows:
+        if r["test"] != "box" or r["scheme"] in found or str(r["status"]).startswith("failed"):
+            continue
+        run_dir = os.path.join(ROOT, r["run_dir"])
+        if os.path.exists(os.path.join(run_dir, "statistics.csv")):
+            found[r["scheme"]] = run_dir
+    rank = {s: i for i, s in enumerate(SCHEMES)}
+    return dict(sorted(found.items(),
+                       key=lambda kv: (rank.get(kv[0].split("+")[0], len(rank)), kv[0])))
+
+
 def write_box_history(box_runs, quick):
     path = os.path.join(RESULTS, "paper" + ("_quick" if quick else "") + "_box_history.csv")
     with open(path, "w", newline="") as f:
@@ -419,10 +434,6 @@ def main(argv=None):
             print(f"    {scheme:14s} {status}" + (f" ({wall:.0f} s)" if wall == wall else ""),
                   flush=True)
     suffix = "_quick" if args.quick else ""
-    if box_runs:
-        for png in box_plots(box_runs, args.quick):
-            print(f"plot {_rel(png)}")
-        print(f"history {_rel(write_box_history(box_runs, args.quick))}")
     csv_path = os.path.join(RESULTS, f"paper{suffix}.csv")
     # a run of some tests only keeps the other tests' rows of an earlier run
     old = []
@@ -432,6 +443,13 @@ def main(argv=None):
             old = [_numbers(r) for r in csv.DictReader(f) if (r["test"], r["scheme"]) not in new]
     order = {t: i for i, t in enumerate(TESTS)}
     rows = sorted(old + rows, key=lambda r: order.get(r["test"], len(order)))
+    if box_runs:
+        # the box plots and history show every scheme whose box run is on disk, the
+        # earlier runs' as well as this one's (a run of one scheme must not drop the others)
+        box_runs = _all_box_runs(rows, box_runs)
+        for png in box_plots(box_runs, args.quick):
+            print(f"plot {_rel(png)}")
+        print(f"history {_rel(write_box_history(box_runs, args.quick))}")
     with open(csv_path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
