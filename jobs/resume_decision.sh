@@ -45,13 +45,16 @@ psph_set_aside() {
 # e.g. "--set time.block_steps=true") go to `psph run` only: a resumed run takes its scene
 # from the checkpoint.
 psph_command() {
+  # a progress line every PROGRESS_EVERY seconds in the job's log (0: none)
+  local progress=(--progress-every "${PROGRESS_EVERY:-60}")
+  [ "${PROGRESS_EVERY:-60}" = 0 ] && progress=(--quiet)
   case $1 in
     # shellcheck disable=SC2206
-    run) PSPH_CMD=(run "$2" --out "$3" --quiet ${PRESET:+--preset "$PRESET"} ${RUN_ARGS:-}) ;;
+    run) PSPH_CMD=(run "$2" --out "$3" "${progress[@]}" ${PRESET:+--preset "$PRESET"} ${RUN_ARGS:-}) ;;
     restart) psph_set_aside "$3" || return 1
       # shellcheck disable=SC2206
-      PSPH_CMD=(run "$2" --out "$3" --quiet ${PRESET:+--preset "$PRESET"} ${RUN_ARGS:-}) ;;
-    resume) PSPH_CMD=(resume "$3" --quiet) ;;
+      PSPH_CMD=(run "$2" --out "$3" "${progress[@]}" ${PRESET:+--preset "$PRESET"} ${RUN_ARGS:-}) ;;
+    resume) PSPH_CMD=(resume "$3" "${progress[@]}") ;;
     *) echo "psph_command: unknown action '$1'" >&2; return 1 ;;
   esac
 }

@@ -21,7 +21,8 @@
 # MAX_SEGMENTS (100), MPIRUN ("mpirun"), MPIRUN_ARGS, PSPH ("psph"), PSPH_ARGS (extra
 # arguments for `psph run` and `psph resume`, e.g. "--steps 100000"), RUN_ARGS (extra
 # arguments for the first segment's `psph run` only, e.g. "--set time.block_steps=true":
-# the later segments resume with the scene stored in the checkpoint).
+# the later segments resume with the scene stored in the checkpoint), PROGRESS_EVERY
+# (seconds between the progress lines in the log, default 60; 0 for none).
 set -euo pipefail
 SCENE=${SCENE:-jobs/disc_viscous.toml}
 PRESET=${PRESET:-}

@@ -19,7 +19,8 @@
 # Variables: SCENE (default jobs/disc_viscous.toml, the paper's viscous disc), PRESET,
 # RUN_DIR (runs/<scene file name>), LAUNCH (default "srun"; "mpirun" works too),
 # PSPH (default "psph"), PSPH_ARGS, RUN_ARGS (the first segment's `psph run` only,
-# e.g. "--set time.block_steps=true"), MODULES (module names to load, e.g. "openmpi hdf5"),
+# e.g. "--set time.block_steps=true"), PROGRESS_EVERY (seconds between progress lines
+# in the job's log, default 60; 0 for none), MODULES (module names to load, e.g. "openmpi hdf5"),
 # JOB_SCRIPT (what to resubmit; default jobs/run_disc_slurm.sh, since under SLURM $0 is
 # a spooled copy).
 set -euo pipefail

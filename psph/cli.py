@@ -73,6 +73,17 @@ def _time(text: str) -> float:
     return t
 
 
+def _seconds(text: str) -> float:
+    try:
+        s = float(text)
+    except ValueError:
+        s = float("nan")
+    if not (s > 0 and math.isfinite(s)):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}"
+                                         " (--quiet turns the progress lines off)")
+    return s
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="psph", description="SPH, ASPH and GASPHER gas dynamics")
     sub = p.add_subparsers(dest="command", required=True)
@@ -88,6 +99,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--overwrite", action="store_true",
                    help="replace the snapshots of an earlier run in the output directory")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--progress-every", type=_seconds, default=10.0, metavar="SECONDS",
+                   help="off a terminal (a batch log), one progress line every SECONDS "
+                   "(default 10; jobs/ scripts use 60)")
 
     rs = sub.add_parser("resume", help="continue a run from its newest valid checkpoint",
                         description="Continue a run bit for bit, on any rank count.")
@@ -103,6 +117,9 @@ def _parser() -> argparse.ArgumentParser:
                     "scene.statistics_every, checkpoint.every_steps, checkpoint.every_hours, "
                     "checkpoint.keep")
     rs.add_argument("--quiet", action="store_true", help="no progress bar")
+    rs.add_argument("--progress-every", type=_seconds, default=10.0, metavar="SECONDS",
+                    help="off a terminal (a batch log), one progress line every SECONDS "
+                    "(default 10)")
 
     c = sub.add_parser("compare", help="compare a 1D shock-tube snapshot with the exact solution")
     c.add_argument("snapshot")
@@ -428,7 +445,7 @@ def _run(args) -> int:
         if describe_units(scene):
             print(describe_units(scene), file=sys.stderr)
     summary = run_scene(scene, out, steps=args.steps, end_time=args.end_time,
-                        progress=not args.quiet, overwrite=args.overwrite, domain=domain)
+                        progress=False if args.quiet else args.progress_every, overwrite=args.overwrite, domain=domain)
     if rank == 0:
         print(summary.text())
     return 0  # also when a signal stopped the run: the checkpoint is written
@@ -441,7 +458,7 @@ def _resume(args) -> int:
     from psph.run import NothingToDo
     try:
         summary = resume_run(args.target, steps=args.steps, end_time=args.end_time,
-                             progress=not args.quiet, out_dir=args.out, comm=comm,
+                             progress=False if args.quiet else args.progress_every, out_dir=args.out, comm=comm,
                              overrides=args.set)
     except NothingToDo as done:
         if comm is None or comm.Get_rank() == 0:

@@ -334,7 +334,10 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
     stream = stream or sys.stderr
     rank = getattr(sim.domain, "rank", 0)
     handlers = {"statistics": stats, "snapshots": snaps}
-    bar = Progress(t_end, sim.time, steps, enabled=progress and rank == 0, stream=stream)
+    # progress: True (a line every 10 s off a terminal), False, or the seconds between lines
+    every = 10.0 if progress is True else float(progress or 0.0)
+    bar = Progress(t_end, sim.time, steps, enabled=bool(progress) and rank == 0, stream=stream,
+                   every_s=every)
     wall0 = time.perf_counter()
     start_step = sim.step_count
     row = stats.rows[-1] if stats.rows else None

@@ -77,9 +77,9 @@ def test_run_args_reach_the_first_run_only(tmp_path):
     run = bash(env + 'psph_command run s.toml R; echo "${PSPH_CMD[*]}"')
     resume = bash(env + 'psph_command resume s.toml R; echo "${PSPH_CMD[*]}"')
     # then the run gets them after its preset, and the resume (scene from its checkpoint) not
-    assert run.stdout.strip() == ("run s.toml --out R --quiet --preset quick "
+    assert run.stdout.strip() == ("run s.toml --out R --progress-every 60 --preset quick "
                                   "--set time.block_steps=true --set physics.alpha=0.5"), run
-    assert resume.stdout.strip() == "resume R --quiet", resume
+    assert resume.stdout.strip() == "resume R --progress-every 60", resume
 
 
 def test_restart_moves_the_earlier_outputs_aside(tmp_path):
@@ -103,7 +103,7 @@ def test_restart_moves_the_earlier_outputs_aside(tmp_path):
                      rf"kept in {re.escape(str(d))}/(previous-\d{{8}}-\d{{6}}) \(nothing deleted\)",
                      said)
     assert m, said
-    assert cmd == ["run", "scene.toml", "--out", str(d), "--quiet"]
+    assert cmd == ["run", "scene.toml", "--out", str(d), "--progress-every", "60"]
     # and every file is there, byte for byte, under previous-*; the older set-aside is untouched
     aside = d / m.group(1)
     assert sorted(os.listdir(d)) == sorted(["previous-older", m.group(1)])
