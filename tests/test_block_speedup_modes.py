@@ -1,23 +1,12 @@
 """benchmarks/block_speedup.py's modes: which step and which scaled time-step
 coefficients each one runs (docs/timesteps.md, the energy table)."""
-import importlib.util
-import os
-
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location(
-        "block_speedup", os.path.join(ROOT, "benchmarks", "block_speedup.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from benchmark_module import load_benchmark
 
 
 def test_modes_name_the_step_the_scale_and_the_coefficients():
-    b = _module()
+    b = load_benchmark("block_speedup")
     every = ("courant", "force", "viscous", "energy", "orbital")
     assert b.parse_mode("global") == (False, 1.0, every)
     assert b.parse_mode("block@0.5") == (True, 0.5, every)

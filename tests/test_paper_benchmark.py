@@ -2,20 +2,11 @@
 free-edge box adds that scheme's history to the box's CSV and plots instead of
 replacing every other scheme's (docs/paper.md)."""
 import csv
-import importlib.util
 import os
 
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def _paper_module():
-    spec = importlib.util.spec_from_file_location(
-        "paper_benchmark", os.path.join(ROOT, "benchmarks", "paper.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from benchmark_module import load_benchmark
 
 
 def _fake_run(path):
@@ -26,7 +17,7 @@ def _fake_run(path):
 
 
 def test_a_one_scheme_box_run_keeps_the_other_schemes_history(tmp_path, monkeypatch):
-    paper = _paper_module()
+    paper = load_benchmark("paper")
     runs = {s: _fake_run(tmp_path / s) for s in ("sph", "gasper", "gasper+volume")}
     drift = {"sph": 1.5, "gasper": 0.25, "gasper+volume": 0.5}
 
