@@ -84,6 +84,11 @@ def _seconds(text: str) -> float:
     return s
 
 
+def _progress(args):
+    """False (--quiet) or the seconds between progress lines off a terminal."""
+    return False if args.quiet else args.progress_every
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="psph", description="SPH, ASPH and GASPHER gas dynamics")
     sub = p.add_subparsers(dest="command", required=True)
@@ -445,7 +450,7 @@ def _run(args) -> int:
         if describe_units(scene):
             print(describe_units(scene), file=sys.stderr)
     summary = run_scene(scene, out, steps=args.steps, end_time=args.end_time,
-                        progress=False if args.quiet else args.progress_every, overwrite=args.overwrite, domain=domain)
+                        progress=_progress(args), overwrite=args.overwrite, domain=domain)
     if rank == 0:
         print(summary.text())
     return 0  # also when a signal stopped the run: the checkpoint is written
@@ -458,7 +463,7 @@ def _resume(args) -> int:
     from psph.run import NothingToDo
     try:
         summary = resume_run(args.target, steps=args.steps, end_time=args.end_time,
-                             progress=False if args.quiet else args.progress_every, out_dir=args.out, comm=comm,
+                             progress=_progress(args), out_dir=args.out, comm=comm,
                              overrides=args.set)
     except NothingToDo as done:
         if comm is None or comm.Get_rank() == 0:

@@ -146,9 +146,11 @@ class _StopRequest:
 
 
 def run_scene(scene, out_dir: str, steps: int | None = None, end_time: float | None = None,
-              progress: bool = True, overwrite: bool = False, domain=None,
+              progress: bool | float = True, overwrite: bool = False, domain=None,
               stream=None) -> RunSummary:
-    """Run a scene to its end time (or ``end_time``), or until the step counter reaches ``steps``."""
+    """Run a scene to its end time (or ``end_time``), or until the step counter reaches ``steps``.
+
+    ``progress`` as for :func:`resume_run`."""
     rank = getattr(domain, "rank", 0)
     if rank == 0:
         prepare_output_dir(out_dir, overwrite)
@@ -185,7 +187,7 @@ def _check_initial_density(sim, out_dir, rank, stream) -> str:
 
 
 def resume_run(target: str, steps: int | None = None, end_time: float | None = None,
-               progress: bool = True, out_dir: str | None = None, comm=None,
+               progress: bool | float = True, out_dir: str | None = None, comm=None,
                stream=None, overrides=()) -> RunSummary:
     """Continue a run from a checkpoint, bit for bit, on this communicator's rank count.
 
@@ -198,6 +200,9 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
         Stop when the step counter reaches this (as for :func:`run_scene`).
     end_time : float, optional
         Default: the end time of the run that wrote the checkpoint.
+    progress : bool or float
+        Rank 0's progress line: True (redrawn on a terminal, a line every 10 s
+        otherwise), False (none), or the seconds between lines off a terminal.
     out_dir : str, optional
         Where output continues; default the run directory the checkpoint is in.
     comm : mpi4py communicator, optional
