@@ -22,11 +22,77 @@ distance beyond a rank's box.  Fixed (wall) particles never merge.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from psph.physics.terms import Term
 
 GHOST_FIELDS = ("position", "velocity", "mass", "internal_energy", "smoothing_length", "ids",
                 "fixed")
+
+
+@njit(cache=True)
+def _close_pairs(pos, key, order, cell, reach2):
+    """Pairs (i, j), i < j, with |x_i - x_j|^2 <= reach2: every point looks in its own
+    and the 26 neighbouring cells of side >= reach (``cell``: integer coordinates,
+    ``key``: their linear index, ``order``: the rows sorted by key).  The cells
+    (x - 1 .. x + 1, y + dy, z + dz) are consecutive keys, and as the points are
+    visited in key order each of the nine such runs starts at or after the last
+    one: nine pointers that only move forward, O(N) in all."""
+    n = order.size
+    skey = key[order]
+    nx = cell[:, 0].max() + 3
+    ny = cell[:, 1].max() + 3
+    shift = np.empty(9, dtype=np.int64)
+    for o in range(9):
+        shift[o] = ((o // 3 - 1) * ny + (o % 3 - 1)) * nx - 1
+    ptr = np.zeros(9, dtype=np.int64)
+    out = np.empty((16, 2), dtype=np.int64)
+    m = 0
+    for a in range(n):
+        i = order[a]
+        for o in range(9):
+            k0 = skey[a] + shift[o]
+            b = ptr[o]
+            while b < n and skey[b] < k0:
+                b += 1
+            ptr[o] = b
+            while b < n and skey[b] <= k0 + 2:
+                j = order[b]
+                b += 1
+                if j <= i:
+                    continue
+                d0 = pos[i, 0] - pos[j, 0]
+                d1 = pos[i, 1] - pos[j, 1]
+                d2 = pos[i, 2] - pos[j, 2]
+                if d0 * d0 + d1 * d1 + d2 * d2 <= reach2:
+                    if m == out.shape[0]:
+                        grown = np.empty((2 * m, 2), dtype=np.int64)
+                        grown[:m] = out
+                        out = grown
+                    out[m, 0] = i
+                    out[m, 1] = j
+                    m += 1
+    return out[:m]
+
+
+def close_pairs(pos, reach):
+    """Every pair (i, j), i < j, of rows closer than ``reach`` (and some up to
+    1e-6 farther): a superset of the merging candidates, found on a grid of cells
+    of side reach (1 + 1e-6), in O(N log N) whatever the arrangement."""
+    side = reach * (1.0 + 1e-6)
+    lo = pos.min(axis=0)
+    span = (pos.max(axis=0) - lo) / side + 3.0
+    if not np.prod(span) < 2.0**62:
+        # a set too wide for int64 cell keys (a particle far from the rest): a k-d tree
+        from scipy.spatial import cKDTree
+
+        return cKDTree(pos).query_pairs(side, output_type="ndarray")
+    cell = np.floor((pos - lo) / side).astype(np.int64) + 1   # >= 1: neighbours >= 0
+    nx = int(cell[:, 0].max()) + 3
+    ny = int(cell[:, 1].max()) + 3
+    key = (cell[:, 2] * ny + cell[:, 1]) * nx + cell[:, 0]
+    order = np.argsort(key, kind="stable")
+    return _close_pairs(np.ascontiguousarray(pos), key, order, cell, side * side)
 
 
 def mutual_pairs(pos, h, ids, fixed, fraction, dim):
@@ -35,10 +101,9 @@ def mutual_pairs(pos, h, ids, fixed, fraction, dim):
     if n < 2:
         return np.zeros((0, 2), dtype=np.int64)
     reach = fraction * float(h.max())
-    from scipy.spatial import cKDTree  # on first use: 0.2 s of CPU to import
-
-    tree = cKDTree(pos[:, :dim])
-    cand = tree.query_pairs(reach * (1.0 + 1e-9), output_type="ndarray")
+    flat = np.zeros((n, 3))
+    flat[:, :dim] = pos[:, :dim]     # the axes beyond dim take no part
+    cand = close_pairs(flat, reach)
     if not len(cand):
         return np.zeros((0, 2), dtype=np.int64)
     i, j = cand[:, 0], cand[:, 1]
