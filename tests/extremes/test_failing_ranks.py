@@ -58,6 +58,13 @@ def errors(stderr):
     return [line for line in stderr.splitlines() if line.startswith("psph: error")]
 
 
+def only_error(stderr):
+    """The one error line of a run that must print exactly one."""
+    lines = errors(stderr)
+    assert len(lines) == 1, stderr
+    return lines[0]
+
+
 def test_unwritable_out_before_the_first_step(scene_file):
     rc, err, seconds = psph(2, "run", scene_file, "--out", "/proc/nowrite", "--quiet")
     assert rc != 0 and seconds < DEADLINE_S
@@ -92,11 +99,10 @@ def test_full_disk_in_one_ranks_snapshot_write(scene_file, tmp_path):
     rc, err, seconds = psph(2, "run", scene_file, "--out", run, "--steps", "30", "--quiet",
                             fail="1:7:snapshot")
     assert rc != 0 and seconds < DEADLINE_S
-    lines = errors(err)
-    assert len(lines) == 1, err
+    line = only_error(err)
     m = re.fullmatch(r"psph: error \(rank 1\): \[Errno 28\] No space left on device "
-                     r"\(PSPH_TEST_FAIL\): '(.+)'", lines[0])
-    assert m and m.group(1) == f"{run}/snapshot_0002.h5", lines
+                     r"\(PSPH_TEST_FAIL\): '(.+)'", line)
+    assert m and m.group(1) == f"{run}/snapshot_0002.h5", line
     assert sorted(f for f in os.listdir(run) if f.startswith("snapshot_")) == \
         ["snapshot_0000.h5", "snapshot_0001.h5"]
 
@@ -106,14 +112,13 @@ def test_nan_on_one_rank_checkpoints_the_last_good_state(scene_file, tmp_path):
     rc, err, seconds = psph(2, "run", scene_file, "--out", run, "--steps", "12", "--quiet",
                             fail="1:7:nan:velocity")
     assert rc != 0 and seconds < DEADLINE_S
-    lines = errors(err)
-    assert len(lines) == 1, err
+    line = only_error(err)
     assert re.fullmatch(r"psph: error: non-finite velocity \[nan, \S+\] for particle id \d+ at "
                         r"\[\S+, \S+\] on rank 1 after step 7 \(t = \S+\); 1 particle\(s\) "
                         r"affected; the last good state \(step 6, t = \S+\) is in "
                         + re.escape(f"{run}/checkpoints/checkpoint_0000000006.h5: fix the "
                                     f"cause, then continue with `psph resume {run}`"),
-                        lines[0]), lines
+                        line), line
     verify_checkpoint(os.path.join(run, "checkpoints", "checkpoint_0000000006.h5"))
 
 
@@ -153,13 +158,12 @@ def test_time_step_collapse_on_two_ranks_checkpoints_and_names_the_particle(scen
     assert rc != 0 and seconds < DEADLINE_S
     # then both ranks stop in the same step (the step is global), checkpoint the state it
     # started from together, and rank 0 alone names the particle, its rank and the criterion
-    lines = errors(err)
-    assert len(lines) == 1, err
+    line = only_error(err)
     m = re.match(r"psph: error: time step \S+ below \[time\] dt_min = 0.0069 after step (\d+) "
                  r"\(t = \S+\): the courant limit of particle id \d+ at \[\S+, \S+\]( on rank 1)? "
                  r"\(h = 0.08, signal speed \S+\) gives \S+; .* the last good state \(step (\d+), "
-                 r"t = \S+\) is in (\S+): fix the cause", lines[0])
-    assert m, lines[0]
+                 r"t = \S+\) is in (\S+): fix the cause", line)
+    assert m, line
     assert int(m.group(3)) == int(m.group(1)) - 1
     verify_checkpoint(m.group(4))
 
@@ -177,13 +181,12 @@ def test_block_step_collapse_on_one_rank_checkpoints_on_both(tmp_path):
     assert rc != 0 and seconds < DEADLINE_S
     # then both ranks stop at the opening of the next substep, before anything changed,
     # checkpoint the state it started from together, and one line names the particle
-    lines = errors(err)
-    assert len(lines) == 1, err
+    line = only_error(err)
     m = re.fullmatch(r"psph: error: particle id \d+ at \[.+\] needs a time step 1e-300 at "
                      r"t = \S+, below the finest step of the block hierarchy \(\S+, the cycle / "
                      r"2\^52\): a time-step collapse; check the state near that particle; the last "
                      r"good state \(step (\d+), t = \S+\) is in (\S+): fix the cause, then continue "
-                     + re.escape(f"with `psph resume {run}`"), lines[0])
-    assert m, lines[0]
+                     + re.escape(f"with `psph resume {run}`"), line)
+    assert m, line
     assert m.group(2) == f"{run}/checkpoints/checkpoint_{int(m.group(1)):010d}.h5"
     verify_checkpoint(m.group(2))
