@@ -31,17 +31,15 @@ GHOST_FIELDS = ("position", "velocity", "mass", "internal_energy", "smoothing_le
 
 
 @njit(cache=True)
-def _close_pairs(pos, key, order, cell, reach2):
+def _close_pairs(pos, key, order, nx, ny, reach2):
     """Pairs (i, j), i < j, with |x_i - x_j|^2 <= reach2: every point looks in its own
-    and the 26 neighbouring cells of side >= reach (``cell``: integer coordinates,
-    ``key``: their linear index, ``order``: the rows sorted by key).  The cells
+    and the 26 neighbouring cells of side >= reach (``key``: each point's cell as
+    (z ny + y) nx + x, ``order``: the rows sorted by key).  The cells
     (x - 1 .. x + 1, y + dy, z + dz) are consecutive keys, and as the points are
     visited in key order each of the nine such runs starts at or after the last
     one: nine pointers that only move forward, O(N) in all."""
     n = order.size
     skey = key[order]
-    nx = cell[:, 0].max() + 3
-    ny = cell[:, 1].max() + 3
     shift = np.empty(9, dtype=np.int64)
     for o in range(9):
         shift[o] = ((o // 3 - 1) * ny + (o % 3 - 1)) * nx - 1
@@ -92,7 +90,7 @@ def close_pairs(pos, reach):
     ny = int(cell[:, 1].max()) + 3
     key = (cell[:, 2] * ny + cell[:, 1]) * nx + cell[:, 0]
     order = np.argsort(key, kind="stable")
-    return _close_pairs(np.ascontiguousarray(pos), key, order, cell, side * side)
+    return _close_pairs(np.ascontiguousarray(pos), key, order, nx, ny, side * side)
 
 
 def mutual_pairs(pos, h, ids, fixed, fraction, dim):
