@@ -43,6 +43,8 @@ Conventions (paper eq. 6-8, DESIGN.md section 3):
   default, see docs/method.md).
 * GASPHER's W and grad W are singular at r = 0 in 2D/3D: every loop excludes
   the self pair and skips coincident pairs (r = 0) instead of producing inf.
+* exp(-q^2) is :func:`psph.vexp.vexp`: libm's exp bit for bit on x86-64
+  with FMA, in arithmetic the loops can vectorise.
 
 Numba's on-disk cache of a loop in another module (density, hydro, viscosity)
 is keyed on that module's file only: after editing this file, delete the
@@ -56,6 +58,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+
+from psph.vexp import vexp
 
 CUBIC, GAUSSIAN, GASPHER, QUINTIC, WENDLAND_C2, WENDLAND_C4 = 0, 1, 2, 3, 4, 5
 
@@ -208,7 +212,7 @@ def kernel_w(code, dim, r2, h, norm, support):
     if q2 >= support * support:
         return 0.0
     if code == GASPHER:
-        e = math.exp(-q2)
+        e = vexp(-q2)
         if dim == 1:
             return norm / h * e
         elif dim == 2:
@@ -220,7 +224,7 @@ def kernel_w(code, dim, r2, h, norm, support):
     elif dim == 3:
         hd = h * h * h
     if code == GAUSSIAN:
-        return norm / hd * math.exp(-q2)
+        return norm / hd * vexp(-q2)
     q = math.sqrt(q2)
     if code == QUINTIC:
         return norm / hd * _quintic_shape(q, q2)
@@ -239,7 +243,7 @@ def kernel_f(code, dim, r2, h, norm, support):
     if q2 >= support * support:
         return 0.0
     if code == GASPHER:
-        e = math.exp(-q2)
+        e = vexp(-q2)
         if dim == 1:
             return -2.0 * norm / (h * h * h) * e
         elif dim == 2:
@@ -254,7 +258,7 @@ def kernel_f(code, dim, r2, h, norm, support):
     elif dim == 3:
         hd = h * h * h
     if code == GAUSSIAN:
-        return -2.0 * norm / (hd * h * h) * math.exp(-q2)
+        return -2.0 * norm / (hd * h * h) * vexp(-q2)
     q = math.sqrt(q2)
     if code == QUINTIC:
         return norm / (hd * h * h) * _quintic_slope_over_q(q, q2)

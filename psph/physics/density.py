@@ -77,8 +77,9 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
     """The density loop; inlined into :func:`density_sum` once per (code, dim).
 
     Each target selects the rows inside its cutoff from its cell's candidate
-    list (built once per cell, :func:`psph.neighbours.cell_candidates`), then
-    sums over them in that order.
+    list (built once per cell, :func:`psph.neighbours.cell_candidates`),
+    evaluates W for all of them in one vectorised loop, then sums in that
+    order.
     """
     n = targets.size
     rho = np.empty(n)
@@ -90,6 +91,7 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
     cand_pos = np.empty((3, npart))
     rows = np.empty(npart, dtype=np.int64)
     dist2 = np.empty(npart)
+    w_row = np.empty(npart)
     nc = 0
     last = (-1, -1, -1)
     for t in range(n):
@@ -103,6 +105,11 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
         cut2 = (support * hi) * (support * hi)
         m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
                           rows, dist2)
+        # W of every selected row first, in a loop without calls or branches
+        # that the compiler vectorises (exp is psph.vexp's), then the sum in
+        # the rows' order: the same operations as one loop doing both
+        for k in range(m):
+            w_row[k] = kernel_w(code, dim, dist2[k], hi, norm, support)
         acc = 0.0
         cnt = 0
         for k in range(m):
@@ -111,10 +118,9 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
                 if self_term:
                     acc += mass[j] * kernel_w(code, dim, 0.0, hi, norm, support)
                 continue
-            r2 = dist2[k]
-            if r2 == 0.0 and singular:
+            if dist2[k] == 0.0 and singular:
                 continue
-            acc += mass[j] * kernel_w(code, dim, r2, hi, norm, support)
+            acc += mass[j] * w_row[k]
             cnt += 1
         rho[t] = acc
         nngb[t] = cnt

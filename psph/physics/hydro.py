@@ -52,13 +52,19 @@ def _pair_terms(av, alpha, beta, xi2, hi, pi_r, pj_r, ci, cj, rhoi, rhoj, vdotx,
             mu = 2.0 * hi * vdotx / ((ci + cj) * (r2 + xi2))
             eta = -alpha * mu + beta * mu * mu
         return (pi_r + pj_r) * (1.0 + eta), pi_r * (1.0 + eta), abs(mu) * 0.5 * (ci + cj)
+    # Branch-free: mu and Pi of every pair, kept for approaching pairs by a
+    # select.  Whether a pair approaches is a coin flip the branch predictor
+    # loses about half the time; computing both and selecting gives the same
+    # bits (r2 + xi2 > 0 and rho > 0, so nothing divides by zero) and makes
+    # the force loop 1.1x faster (docs/performance.md).
+    approaching = vdotx < 0.0
+    mu_any = hi * vdotx / (r2 + xi2)
+    mu = mu_any if approaching else 0.0
     visc = 0.0
-    mu = 0.0
-    if av == MONAGHAN and vdotx < 0.0:
-        mu = hi * vdotx / (r2 + xi2)
-        visc = (-alpha * 0.5 * (ci + cj) * mu + beta * mu * mu) / (0.5 * (rhoi + rhoj))
-    elif vdotx < 0.0:
-        mu = hi * vdotx / (r2 + xi2)
+    if av == MONAGHAN:
+        visc_any = ((-alpha * 0.5 * (ci + cj) * mu_any + beta * mu_any * mu_any)
+                    / (0.5 * (rhoi + rhoj)))
+        visc = visc_any if approaching else 0.0
     return pi_r + pj_r + visc, pi_r + 0.5 * visc, abs(mu)
 
 
@@ -123,7 +129,8 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
     """The force loop; inlined into :func:`hydro_forces` once per (code, dim).
 
     Candidates come from the target's cell list and are selected branch-free
-    (:mod:`psph.neighbours`); p / rho^2 is computed once per particle with
+    (:mod:`psph.neighbours`), their kernel gradients evaluated in one
+    vectorised loop; p / rho^2 is computed once per particle with
     the expression the pair loop used, so its bits are unchanged.
     """
     n = targets.size
@@ -139,6 +146,7 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
     cand_pos = np.empty((3, npart))
     rows = np.empty(npart, dtype=np.int64)
     dist2 = np.empty(npart)
+    f_row = np.empty(npart)
     nc = 0
     last = (-1, -1, -1)
     for t in range(n):
@@ -161,6 +169,11 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
         ci = cs[i]
         rhoi = rho[i]
         m = select_within(px, py, pz, cut2, nc, cand_row, cand_pos, rows, dist2)
+        # (dW/dr)/r of every selected row first, in a loop without calls or
+        # branches that the compiler vectorises (exp is psph.vexp's); the pair
+        # loop below then reads it, with the same bits as computing it there
+        for k in range(m):
+            f_row[k] = kernel_f(code, dim, dist2[k], hi, norm, support)
         ax = 0.0
         ay = 0.0
         az = 0.0
@@ -174,7 +187,7 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
             dx = px - pos[j, 0]
             dy = py - pos[j, 1]
             dz = pz - pos[j, 2]
-            f = kernel_f(code, dim, r2, hi, norm, support)
+            f = f_row[k]
             dvx = vx - vel[j, 0]
             dvy = vy - vel[j, 1]
             dvz = vz - vel[j, 2]
