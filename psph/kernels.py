@@ -337,6 +337,21 @@ def _wendland_slope_over_q(code, dim, s):
     return -14.0 / 3.0 * t2 * t2 * t * (1.0 + 5.0 * s)
 
 
+@njit(cache=True, inline="always")
+def kernel_w_rows(code, dim, dist2, m, h, norm, support, out):
+    """out[k] = kernel_w(dist2[k]) for k < m, in one loop without calls or branches
+    that the compiler vectorises (the loops' first pass over a target's rows)."""
+    for k in range(m):
+        out[k] = kernel_w(code, dim, dist2[k], h, norm, support)
+
+
+@njit(cache=True, inline="always")
+def kernel_f_rows(code, dim, dist2, m, h, norm, support, out):
+    """out[k] = kernel_f(dist2[k]) for k < m (as :func:`kernel_w_rows`)."""
+    for k in range(m):
+        out[k] = kernel_f(code, dim, dist2[k], h, norm, support)
+
+
 @njit(cache=True)
 def _w_array(code, dim, r2, h, norm, support):
     out = np.empty_like(r2)

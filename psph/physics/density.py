@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
-                          kernel_w)
+                          kernel_w, kernel_w_rows)
 from psph.neighbours import cell_candidates, offset_runs, select_within
 
 
@@ -108,8 +108,7 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
         # W of every selected row first, in a loop without calls or branches
         # that the compiler vectorises (exp is psph.vexp's), then the sum in
         # the rows' order: the same operations as one loop doing both
-        for k in range(m):
-            w_row[k] = kernel_w(code, dim, dist2[k], hi, norm, support)
+        kernel_w_rows(code, dim, dist2, m, hi, norm, support, w_row)
         acc = 0.0
         cnt = 0
         for k in range(m):

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
-                          kernel_f)
+                          kernel_f, kernel_f_rows)
 from psph.neighbours import cell_candidates, offset_runs, select_within
 
 NO_VISCOSITY, MONAGHAN, PRESSURE_MULTIPLIED = 0, 1, 2
@@ -172,8 +172,7 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
         # (dW/dr)/r of every selected row first, in a loop without calls or
         # branches that the compiler vectorises (exp is psph.vexp's); the pair
         # loop below then reads it, with the same bits as computing it there
-        for k in range(m):
-            f_row[k] = kernel_f(code, dim, dist2[k], hi, norm, support)
+        kernel_f_rows(code, dim, dist2, m, hi, norm, support, f_row)
         ax = 0.0
         ay = 0.0
         az = 0.0

@@ -43,8 +43,8 @@ import math
 import numpy as np
 from numba import njit
 
-from psph.kernels import kernel_f
-# numba inlines kernel_f into these loops but keys their on-disk cache on this file
+from psph.kernels import kernel_f_rows
+# numba inlines kernel_f_rows into these loops but keys their on-disk cache on this file
 # alone: after a change to psph/kernels.py, stale *.nbi/*.nbc here keep the old kernel
 from psph.neighbours import neighbours_within, walk_buffers
 from psph.physics.terms import Term
@@ -74,12 +74,14 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
     stiff = np.ones(n)
     moment = np.zeros(n)
     runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
+    f_row = np.empty(pos.shape[0])
     g = np.zeros(9)
     for t in range(n):
         i = targets[t]
         hi = h[i]
         m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs, cand_row,
                               cand_pos, rows, dist2, state)
+        kernel_f_rows(code, dim, dist2, m, hi, norm, support, f_row)
         for c in range(9):
             g[c] = 0.0
         tr = 0.0
@@ -89,7 +91,7 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
             r2 = dist2[k]
             if j == i or r2 == 0.0:
                 continue
-            f = mass[j] * kernel_f(code, dim, r2, hi, norm, support)
+            f = mass[j] * f_row[k]
             d0 = pos[i, 0] - pos[j, 0]
             d1 = pos[i, 1] - pos[j, 1]
             d2 = pos[i, 2] - pos[j, 2]
@@ -139,11 +141,13 @@ def viscous_forces(targets, pos, mass, h, stress, cell_coord, cell_start, dims, 
     n = targets.size
     acc = np.zeros((n, 3))
     runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
+    f_row = np.empty(pos.shape[0])
     for t in range(n):
         i = targets[t]
         hi = h[i]
         m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs, cand_row,
                               cand_pos, rows, dist2, state)
+        kernel_f_rows(code, dim, dist2, m, hi, norm, support, f_row)
         ax = 0.0
         ay = 0.0
         az = 0.0
@@ -152,7 +156,7 @@ def viscous_forces(targets, pos, mass, h, stress, cell_coord, cell_start, dims, 
             r2 = dist2[k]
             if j == i or r2 == 0.0:
                 continue
-            f = mass[j] * kernel_f(code, dim, r2, hi, norm, support)
+            f = mass[j] * f_row[k]
             d0 = (pos[i, 0] - pos[j, 0]) * f
             d1 = (pos[i, 1] - pos[j, 1]) * f
             d2 = (pos[i, 2] - pos[j, 2]) * f
@@ -201,6 +205,7 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
     dudt = np.zeros(n)
     rate = np.zeros(n)
     runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
+    f_row = np.empty(pos.shape[0])
     for t in range(n):
         i = targets[t]
         if not rho[i] > 0.0:
@@ -208,6 +213,7 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
         hi = h[i]
         m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs, cand_row,
                               cand_pos, rows, dist2, state)
+        kernel_f_rows(code, dim, dist2, m, hi, norm, support, f_row)
         eta_i = rho[i] * nu[i]
         ax = 0.0
         ay = 0.0
@@ -219,7 +225,7 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
             r2 = dist2[k]
             if j == i or r2 == 0.0:
                 continue
-            fm = -mass[j] * kernel_f(code, dim, r2, hi, norm, support)
+            fm = -mass[j] * f_row[k]
             kk = fm * (eta_i + rho[j] * nu[j]) / (2.0 * rho[i] * rho[j])
             sf += kk
             d0 = pos[i, 0] - pos[j, 0]
