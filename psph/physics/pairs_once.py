@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from psph.kernels import CUBIC, GASPHER, kernel_f, kernel_w
+from psph.kernels import CUBIC, GASPHER, kernel_f_rows, kernel_w, kernel_w_rows
 from psph.neighbours import cell_candidates, offset_runs, push_candidate, select_within
 from psph.physics.hydro import _pair_terms, signal_speed
 
@@ -134,12 +134,14 @@ def _density_once(code, dim, targets, slot, pos, mass, h, cell_coord, cell_start
     hh = h[targets[0]]
     cut2 = (support * hh) * (support * hh)
     w0 = kernel_w(code, dim, 0.0, hh, norm, support) if self_term else 0.0
+    w_row = np.empty(pos.shape[0])
     for t in range(n):
         i = targets[t]
         nc = _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slot,
                          cand_row, cand_pos, state)
         m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos, rows,
                           dist2)
+        kernel_w_rows(code, dim, dist2, m, hh, norm, support, w_row)
         acc = mass[i] * w0
         cnt = 0
         mi = mass[i]
@@ -148,7 +150,7 @@ def _density_once(code, dim, targets, slot, pos, mass, h, cell_coord, cell_start
             if r2 == 0.0 and singular:
                 continue
             j = rows[k]
-            w = kernel_w(code, dim, r2, hh, norm, support)
+            w = w_row[k]
             acc += mass[j] * w
             cnt += 1
             tj = slot[j]
@@ -195,6 +197,7 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
     hh = h[targets[0]]
     cut2 = (support * hh) * (support * hh)
     xi2 = (xi * hh) * (xi * hh)
+    f_row = np.empty(npart)
     for t in range(n):
         i = targets[t]
         nc = _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slot,
@@ -203,6 +206,7 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
         py = pos[i, 1]
         pz = pos[i, 2]
         m = select_within(px, py, pz, cut2, nc, cand_row, cand_pos, rows, dist2)
+        kernel_f_rows(code, dim, dist2, m, hh, norm, support, f_row)
         vx = vel[i, 0]
         vy = vel[i, 1]
         vz = vel[i, 2]
@@ -223,7 +227,7 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
             dx = px - pos[j, 0]
             dy = py - pos[j, 1]
             dz = pz - pos[j, 2]
-            f = kernel_f(code, dim, r2, hh, norm, support)
+            f = f_row[k]
             vdotx = (vx - vel[j, 0]) * dx + (vy - vel[j, 1]) * dy + (vz - vel[j, 2]) * dz
             fmom, fen, mu = _pair_terms(av, alpha, beta, xi2, hh, pi_r, p_over_rho2[j], ci,
                                         cs[j], rhoi, rho[j], vdotx, r2)
