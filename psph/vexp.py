@@ -15,9 +15,9 @@ exponent removed, and the tail t), k is rounded with the 1.5 * 2^52 shift,
 and ln2 / N is split in two parts.  The operations are those of glibc's
 x86-64 FMA build, fused where that build fuses them (``llvm.fma``), so on
 x86-64 machines with FMA (every one since 2013) the result is libm's bit for
-bit: 0 differences in 3 x 10^7 random arguments over (-512, 512) against
-``math.exp`` (glibc 2.36; ``tests/test_vexp.py`` repeats the check on every
-run).  Elsewhere it is still the same bits on every machine and rank,
+bit: against ``math.exp`` (glibc 2.36), 0 differences in 4 x 10^7 random
+arguments in (-512, 0) and 10^7 in (0, 512) (``benchmarks/vexp_check.py``;
+``tests/test_vexp.py`` checks 10^6 on every run).  Elsewhere it is still the same bits on every machine and rank,
 correct to 1 ulp, which is what psph's rank-count independence needs; it
 does not depend on the libm a rank happens to load.
 
