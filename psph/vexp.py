@@ -17,9 +17,10 @@ x86-64 FMA build, fused where that build fuses them (``llvm.fma``), so on
 x86-64 machines with FMA (every one since 2013) the result is libm's bit for
 bit: against ``math.exp`` (glibc 2.36), 0 differences in 4 x 10^7 random
 arguments in (-512, 0) and 10^7 in (0, 512) (``benchmarks/vexp_check.py``;
-``tests/test_vexp.py`` checks 10^6 on every run).  Elsewhere it is still the same bits on every machine and rank,
-correct to 1 ulp, which is what psph's rank-count independence needs; it
-does not depend on the libm a rank happens to load.
+``tests/test_vexp.py`` checks 10^6 on every run).  Elsewhere it is still
+the same bits on every machine and rank, correct to 1 ulp, which is what
+psph's rank-count independence needs; it does not depend on the libm a rank
+happens to load.
 
 Domain: x <= 0 is what the kernels pass (x = -q^2 > -l^2 >= -400 for every
 cutoff a scene accepts).  Bitwise libm's for |x| < 512; for
