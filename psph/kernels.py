@@ -5,8 +5,10 @@ One registry, ``KERNELS``, resolved once when a scene is built (STYLE.md: one
 dispatch point per swappable family).  The Numba loops never see a Python
 object: they receive a :class:`KernelSpec`'s integer ``code`` and its numbers
 (``norm``, ``support``) and call :func:`kernel_w` / :func:`kernel_f`, which
-branch on the code.  The branch is the same for every pair of a loop, so it
-costs nothing measurable next to the ``exp``.
+branch on the code.  The big loops are compiled once per (code, dimension),
+so the branch folds away and their kernel pass (:func:`kernel_w_rows`,
+:func:`kernel_f_rows`) vectorises; in the generic loops it is the same branch
+for every pair.
 
 Conventions (paper eq. 6-8, DESIGN.md section 3):
 
