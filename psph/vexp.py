@@ -34,6 +34,10 @@ minus k << 45, and the bits of t_k = (2^(k/N) - s_k) / s_k rounded.  The six
 constants below are the algorithm's: N / ln2, the two parts of -ln2 / N, and
 the polynomial's coefficients (a minimax fit for exp(r) on |r| <= ln2 / 2N,
 as published with the algorithm).
+
+:func:`vexp` is inlined into the loops of other modules, whose numba cache is
+keyed on their own files: after editing this file, delete the
+``__pycache__/*.nbi``/``*.nbc`` caches under psph/, or they keep the old exp.
 """
 from __future__ import annotations
 
