@@ -18,9 +18,9 @@ x86-64 machines with FMA (every one since 2013) the result is libm's bit for
 bit: against ``math.exp`` (glibc 2.36), 0 differences in 4 x 10^7 random
 arguments in (-512, 0) and 10^7 in (0, 512) (``benchmarks/vexp_check.py``;
 ``tests/test_vexp.py`` checks 10^6 on every run).  Elsewhere it is still
-the same bits on every machine and rank, correct to 1 ulp, which is what
-psph's rank-count independence needs; it does not depend on the libm a rank
-happens to load.
+the same bits on every machine and rank, within 1 ulp of libm's (the
+test's bound there), which is what psph's rank-count independence needs;
+it does not depend on the libm a rank happens to load.
 
 Domain: x <= 0 is what the kernels pass (x = -q^2 > -l^2 >= -400 for every
 cutoff a scene accepts).  Bitwise libm's for |x| < 512; for
@@ -30,9 +30,9 @@ NaN gives NaN.  Not for x >= 512.
 
 The table is computed here, at import, from 60-digit decimal arithmetic
 (``decimal``): entry k holds the bits of s_k = 2^(k/N) rounded to double
-minus k << 45, and the bits of t_k = (2^(k/N) - s_k) / s_k rounded.  The six
+minus k << 45, and the bits of t_k = (2^(k/N) - s_k) / s_k rounded.  The seven
 constants below are the algorithm's: N / ln2, the two parts of -ln2 / N, and
-the polynomial's coefficients (a minimax fit for exp(r) on |r| <= ln2 / 2N,
+the polynomial's four coefficients (a minimax fit for exp(r) on |r| <= ln2 / 2N,
 as published with the algorithm).
 
 :func:`vexp` is inlined into the loops of other modules, whose numba cache is
