@@ -351,18 +351,18 @@ def memory_inventory(kernel: str, n: int, neighbours=None, cutoff: float = CUTOF
     npart = sim.store.n
     build = {"rss": _memory_status()["VmHWM"] - base, "traced": tracemalloc.get_traced_memory()[1]}
     snap = {}
-    force = sim_module.hydro_forces
+    force = sim_module.hydro_forces_kept
 
     def at_force_entry(*args):
         snap["live"] = tracemalloc.take_snapshot()
         snap["npart"] = args[1].shape[0]
         return force(*args)
 
-    sim_module.hydro_forces = at_force_entry
+    sim_module.hydro_forces_kept = at_force_entry
     try:
         sim.step()
     finally:
-        sim_module.hydro_forces = force
+        sim_module.hydro_forces_kept = force
     _reset_peak_rss()
     tracemalloc.reset_peak()
     sim.step()

@@ -110,10 +110,10 @@ def _reset_peak_rss() -> bool:
 class _LoopClock:
     """Times the density and force loops inside :meth:`Simulation.step`.
 
-    :meth:`installed` swaps ``psph.simulation``'s ``density_sum`` and
-    ``hydro_forces`` for wrappers that time each call (thread CPU and wall)
-    and count its pairs, so the real step is measured without instrumenting
-    it.  The force pass's pairs are counted by :func:`pair_counts` outside the
+    :meth:`installed` swaps ``psph.simulation``'s density loops
+    (``density_sum``, ``density_sum_keep``, the fast mode's and the cap's) and
+    force loops for wrappers that time each call (thread CPU and wall) and
+    count its pairs, so the real step is measured without instrumenting it.  The force pass's pairs are counted by :func:`pair_counts` outside the
     timed call; that bookkeeping time is recorded (``overhead``) and
     subtracted from the step.
     """
@@ -126,12 +126,12 @@ class _LoopClock:
     def _density(self, fn):
         def timed(*args):
             c0, w0 = time.thread_time(), time.perf_counter()
-            rho, nngb = fn(*args)
+            out = fn(*args)             # (rho, nngb) or (rho, nngb, kept rows...)
             c1, w1 = time.thread_time(), time.perf_counter()
-            self.calls.append(("density", c1 - c0, w1 - w0, int(nngb.sum()), None))
+            self.calls.append(("density", c1 - c0, w1 - w0, int(out[1].sum()), None))
             self.overhead_cpu += time.thread_time() - c1
             self.overhead_wall += time.perf_counter() - w1
-            return rho, nngb
+            return out
         return timed
 
     def _force(self, fn):
@@ -166,21 +166,19 @@ class _LoopClock:
 
         @contextlib.contextmanager
         def swap():
-            saved = (sim_module.density_sum, sim_module.hydro_forces,
-                     sim_module.density_pairs_once, sim_module.hydro_pairs_once,
-                     sim_module.density_capped, sim_module.hydro_forces_capped)
-            sim_module.density_sum = self._density(saved[0])
-            sim_module.hydro_forces = self._force(saved[1])
-            sim_module.density_pairs_once = self._density(saved[2])
-            sim_module.hydro_pairs_once = self._force_once(saved[3])
-            sim_module.density_capped = self._density(saved[4])
-            sim_module.hydro_forces_capped = self._force_once(saved[5])
+            names = ("density_sum", "density_sum_keep", "hydro_forces_kept",
+                     "density_pairs_once", "hydro_pairs_once", "density_capped",
+                     "hydro_forces_capped")
+            wrap = (self._density, self._density, self._force, self._density,
+                    self._force_once, self._density, self._force_once)
+            saved = {name: getattr(sim_module, name) for name in names}
+            for name, w in zip(names, wrap):
+                setattr(sim_module, name, w(saved[name]))
             try:
                 yield self
             finally:
-                (sim_module.density_sum, sim_module.hydro_forces,
-                 sim_module.density_pairs_once, sim_module.hydro_pairs_once,
-                 sim_module.density_capped, sim_module.hydro_forces_capped) = saved
+                for name, fn in saved.items():
+                    setattr(sim_module, name, fn)
         return swap()
 
     def take(self):

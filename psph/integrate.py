@@ -97,14 +97,22 @@ def kdk_step(sim, dt: float) -> None:
     half = 0.5 * dt
     _kick(sim, half)
     move = ~s["fixed"]
-    s["position"][move] += s["velocity"][move] * dt
+    # without wall particles (most scenes) the whole arrays, not masked copies: the same
+    # arithmetic element by element, without gathering and scattering every row
+    if move.all():
+        s["position"] += s["velocity"] * dt
+    else:
+        s["position"][move] += s["velocity"][move] * dt
     sim.domain.wrap(s["position"])
     sim.domain.migrate(s)
     sim.apply_boundaries(half)
     move = ~s["fixed"]
-    v_pred = s["velocity"].copy()
-    v_pred[move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
-                                 sim.frame_rotation, half)
+    if move.all():
+        v_pred = kick_velocity(s["velocity"], s["acceleration"], sim.frame_rotation, half)
+    else:
+        v_pred = s["velocity"].copy()
+        v_pred[move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
+                                     sim.frame_rotation, half)
     u_pred = s["internal_energy"] + s["du_dt"] * half
     sim.drift_dt = dt    # the Cullen & Dehnen switch's d(div v)/dt
     sim.compute_forces(v_pred, u_pred)

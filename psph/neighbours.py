@@ -337,6 +337,13 @@ def select_within(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, dist2):
     expression.  Branch-free: every candidate is written and kept by advancing
     m, so the unpredictable inside/outside test costs no misprediction.
     """
+    return select_within_at(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, 0, dist2)
+
+
+@njit(cache=True, error_model="numpy")
+def select_within_at(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, at, dist2):
+    """:func:`select_within` writing the rows to ``rows[at:at + m]`` (which must have room
+    for ``nc``; any integer type), the distances to ``dist2[:m]``.  Returns m."""
     # r^2 of every candidate first (a loop the compiler vectorises), then the
     # branch-free compaction
     for k in range(nc):
@@ -347,10 +354,22 @@ def select_within(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, dist2):
     m = 0
     for k in range(nc):
         r2 = dist2[k]
-        rows[m] = cand_row[k]
+        rows[at + m] = cand_row[k]
         dist2[m] = r2
         m += not (r2 >= cut2)
     return m
+
+
+@njit(inline="always")
+def kept_distances(px, py, pz, pos, kept_rows, a, m, dist2):
+    """r^2 of the rows ``kept_rows[a:a + m]`` from (px, py, pz) into ``dist2[:m]``, with
+    :func:`select_within`'s expression (the same bits as when they were selected)."""
+    for k in range(m):
+        j = kept_rows[a + k]
+        dx = px - pos[j, 0]
+        dy = py - pos[j, 1]
+        dz = pz - pos[j, 2]
+        dist2[k] = dx * dx + dy * dy + dz * dz
 
 
 @njit(cache=True)

@@ -33,9 +33,9 @@ from psph.physics.asph import (density_symmetrised, hydro_forces_variable_h, ome
                                symmetric_pairs,
                                solve_smoothing_lengths)
 from psph.physics.capped import cap_radii2, density_capped, hydro_forces_capped
-from psph.physics.density import density_sum, volume_self_term
+from psph.physics.density import KEEP_ROWS, density_sum, density_sum_keep, volume_self_term
 from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
-from psph.physics.hydro import AV_FORMS, hydro_forces
+from psph.physics.hydro import AV_FORMS, hydro_forces_kept
 from psph.physics.pairs_once import (density_pairs_once, half_offsets, hydro_pairs_once,
                                      target_slots)
 from psph.physics.terms import PASSES, build_terms
@@ -75,6 +75,9 @@ class SimulationError(RuntimeError):
 #: (support 4 h: the cutoff must be at least 4; at 2 h the cubic's own density error on a
 #: 0.3 dx jittered lattice is below 1 % from h = dx, at h it is 4-8 %)
 SHEPARD_H = 2.0
+
+#: the force pass's "select the rows yourself" (no rows kept by the density pass)
+_NOTHING_KEPT = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32))
 
 
 @dataclass
@@ -386,6 +389,7 @@ class Simulation:
                           grid.cell_start, grid.dims, grid)
 
         self.hydro.count("density")
+        kept_start, kept_rows = _NOTHING_KEPT
         if ph.neighbour_cap:
             r2cap = self._cap_radii(targets, perm, grid, srt)
             rho, nngb = density_capped(targets, srt["position"], srt["mass"],
@@ -399,10 +403,12 @@ class Simulation:
                                            grid.cell_start, grid.dims, *fast[1], k.code,
                                            k.dim, k.norm, k.support, k.self_term)
         elif not ph.adaptive:
-            rho, nngb = density_sum(targets, srt["position"], srt["mass"],
-                                    srt["smoothing_length"], grid.cell_coord, grid.cell_start,
-                                    grid.dims, grid.offsets, k.code, k.dim, k.norm, k.support,
-                                    k.self_term)
+            # the selected rows are kept for the force pass (same targets, cutoff and
+            # positions) within a memory budget: it then skips its own selection
+            rho, nngb, kept_start, kept_rows = density_sum_keep(
+                targets, srt["position"], srt["mass"], srt["smoothing_length"], grid.cell_coord,
+                grid.cell_start, grid.dims, grid.offsets, k.code, k.dim, k.norm, k.support,
+                k.self_term, self._kept_buffer(len(targets)))
         elif ph.adaptive_form == GRAD_H:
             # the gather density of the solve (eq. A10 at h_i), and Omega_i (eq. A22-A23)
             s["omega"][perm] = omega_grad_h(h_new, rho, drho_dh, self.dim)
@@ -475,10 +481,11 @@ class Simulation:
                 grid.dims, *fast[1], k.code, k.dim, k.norm, k.support, ph.av, ph.alpha,
                 ph.beta, ph.xi)
         else:
-            acc_t, dudt_t, vsig = hydro_forces(
+            acc_t, dudt_t, vsig = hydro_forces_kept(
                 targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],
                 rho_s, p_s, c_s, grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
-                k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta, ph.xi)
+                k.code, k.dim, k.norm, k.support, ph.av, ph.alpha, ph.beta, ph.xi, kept_start,
+                kept_rows)
         acc = np.empty((s.n, 3))
         acc[perm] = acc_t
         du_dt[perm] += dudt_t
@@ -581,6 +588,18 @@ class Simulation:
                 f"particle (found {h.min():g} .. {h.max():g}); use reproducibility = "
                 "'bitwise'")
         return target_slots(targets, h.size), half_offsets(grid.offsets)
+
+    def _kept_buffer(self, n_targets: int) -> np.ndarray:
+        """The density pass's buffer of kept rows: KEEP_ROWS per target, kept from step to
+        step (allocated anew it would cost a page fault every 4 KiB each step)."""
+        need = KEEP_ROWS * n_targets
+        room = KEEP_ROWS * max(n_targets, self.store.n)
+        buf = getattr(self, "_kept", None)
+        if buf is None or buf.size < need or buf.size > 2 * room + 4096:
+            # sized by the rank's particles, not by this pass's targets (block steps
+            # compute a few at a time): reallocated only as the particle number changes
+            buf = self._kept = np.empty(room, dtype=np.int32)
+        return buf[:need]
 
     def _neighbour_set(self, owned):
         """Ghost exchange 1 and the cell grid at ``self.cutoff``: (ghosts, grid, srt, where,

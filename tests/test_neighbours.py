@@ -4,8 +4,8 @@ import pytest
 
 from psph.kernels import KERNELS, get_kernel
 from psph.neighbours import build_cell_grid, neighbour_counts
-from psph.physics.density import density_sum, density_sum_brute
-from psph.physics.hydro import AV_FORMS, hydro_forces, hydro_forces_brute
+from psph.physics.density import density_sum, density_sum_brute, density_sum_keep
+from psph.physics.hydro import AV_FORMS, hydro_forces, hydro_forces_brute, hydro_forces_kept
 
 
 def random_gas(dim, n, seed=3):
@@ -95,6 +95,62 @@ def test_cell_forces_equal_brute_force(name, dim, k, av):
     assert np.mean(ref > base) > 0.5
 
 
+@pytest.mark.parametrize("name,dim,k", [c for c in CASES if c[2] == 1] + [("cubic", 3, 2)])
+def test_rows_kept_by_the_density_pass_give_the_force_pass_the_same_bits(name, dim, k):
+    # given the density pass keeping each target's selected rows (targets a subset, with
+    # per-particle h and a coincident pair), when the force pass reads them instead of
+    # selecting its own
+    kern = get_kernel(name, dim)
+    n, h = N_H[dim]
+    pos, vel, mass, ids = random_gas(dim, n)
+    pos[5] = pos[6]
+    grid = build_cell_grid(pos, ids, kern.radius(h), dim, k)
+    o = grid.order
+    pos, vel, mass = pos[o].copy(), vel[o].copy(), mass[o].copy()
+    hh = h * np.random.default_rng(4).uniform(0.7, 1.0, n)
+    t = np.arange(0, n, 3)
+    dargs = (pos, mass, hh, grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
+             kern.code, kern.dim, kern.norm, kern.support, kern.self_term)
+    rho, nngb = density_sum(t, *dargs)
+    rho_k, nngb_k, start, rows = density_sum_keep(t, *dargs, np.empty(200 * n, np.int32))
+    # then the densities are bitwise those of the plain pass, the rows kept are each
+    # target's rows within its support (itself included) in ascending sorted order
+    assert rho_k.tobytes() == rho.tobytes() and np.array_equal(nngb_k, nngb)
+    assert start.size == t.size + 1 and rows.size == start[-1]
+    for q, i in enumerate(t[:40]):
+        r = kern.support * hh[i]
+        d2 = np.sum((pos[:, :dim] - pos[i, :dim]) ** 2, axis=1)
+        want = np.flatnonzero(d2 < r * r)
+        assert np.array_equal(rows[start[q]:start[q + 1]], want)
+    # and so are the forces, for every AV form
+    rng = np.random.default_rng(9)
+    rho = rng.uniform(0.8, 1.2, n)
+    p = rng.uniform(0.5, 1.5, n)
+    c = np.sqrt(5 / 3 * p / rho)
+    for av in sorted(AV_FORMS):
+        fargs = (pos, vel, mass, hh, rho, p, c, grid.cell_coord, grid.cell_start, grid.dims,
+                 grid.offsets, kern.code, kern.dim, kern.norm, kern.support, AV_FORMS[av],
+                 1.0, 2.0, 0.1)
+        plain = hydro_forces(t, *fargs)
+        kept = hydro_forces_kept(t, *fargs, start, rows)
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(plain, kept))
+
+
+def test_density_pass_keeps_nothing_when_its_buffer_is_too_small():
+    # given a buffer with room for fewer rows than the targets have, then nothing is kept
+    # (the force pass selects again) and the densities are unchanged
+    kern = get_kernel("cubic", 3)
+    n, h = N_H[3]
+    grid, pos, vel, mass, hh = sorted_set(3, n, kern, h)
+    t = np.arange(n)
+    dargs = (pos, mass, hh, grid.cell_coord, grid.cell_start, grid.dims, grid.offsets,
+             kern.code, kern.dim, kern.norm, kern.support, kern.self_term)
+    rho, _ = density_sum(t, *dargs)
+    rho_k, _, start, rows = density_sum_keep(t, *dargs, np.empty(5 * n, np.int32))
+    assert start.size == 0 and rows.size == 0
+    assert rho_k.tobytes() == rho.tobytes()
+
+
 def test_pairwise_forces_conserve_momentum_to_round_off():
     # the symmetric pressure + AV force is antisymmetric pair by pair (constant h)
     kern = get_kernel("gasper", 3, cutoff=3.0)
@@ -154,3 +210,25 @@ def test_grid_sort_equals_numpy_lexsort(dim, spread):
     assert np.array_equal(grid.cell_start, start)
     assert np.array_equal(grid.cell_coord, coord)
     assert np.array_equal(grid.dims, dims) and np.array_equal(grid.lo, lo)
+
+
+@pytest.mark.parametrize("kernel", ["gasper", "cubic"])
+def test_steps_with_and_without_kept_rows_are_bitwise_equal(kernel, monkeypatch):
+    # given the bench lattice (3D, periodic, Monaghan AV), when it runs 3 steps with the
+    # density pass's rows kept for the force pass and with nothing kept (budget 0)
+    import psph.simulation as sim_module
+    from psph.bench_step import step_scene
+    from psph.simulation import Simulation
+
+    def run():
+        sim = Simulation(step_scene(3, 12**3, kernel, 3.0, 60))
+        for _ in range(3):
+            sim.step()
+        return sim.store
+
+    kept = run()
+    monkeypatch.setattr(sim_module, "KEEP_ROWS", 0)
+    plain = run()
+    # then every field is the same to the last bit
+    for name in ("position", "velocity", "internal_energy", "density", "acceleration"):
+        assert kept[name].tobytes() == plain[name].tobytes(), name

@@ -15,7 +15,7 @@ from numba import njit
 
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
                           kernel_w, kernel_w_rows)
-from psph.neighbours import cell_candidates, offset_runs, select_within
+from psph.neighbours import cell_candidates, offset_runs, select_within_at
 
 
 @njit(cache=True, error_model="numpy")
@@ -24,7 +24,33 @@ def density_sum(targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
     """rho_i = sum_j m_j W(r_ij, h_i) for the sorted rows ``targets`` (eq. A10).
 
     Returns the densities and the neighbour counts (pairs inside the support,
-    self excluded), both in target order.
+    self excluded), both in target order: :func:`density_sum_keep` keeping nothing.
+    """
+    rho, nngb, _, _ = density_sum_keep(targets, pos, mass, h, cell_coord, cell_start, dims,
+                                       offsets, code, dim, norm, support, self_term,
+                                       np.zeros(0, dtype=np.int32))
+    return rho, nngb
+
+
+#: rows kept per target by the density pass for the force pass (4 bytes each): above
+#: KEEP_ROWS times the number of targets in all, nothing is kept and the force pass
+#: selects its rows again (l = 3 in 3D keeps its ~95; docs/performance.md)
+KEEP_ROWS = 112
+
+
+@njit(cache=True, error_model="numpy")
+def density_sum_keep(targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
+                     code, dim, norm, support, self_term, kept):
+    """:func:`density_sum`, keeping each target's selected rows for the force pass.
+
+    ``kept`` is an int32 buffer (reused from step to step: fresh pages cost
+    a page fault each).  Returns (rho, nngb, kept_start, kept_rows): target
+    t's rows inside its support (itself and coincident rows included, in the
+    loops' order) are ``kept_rows[kept_start[t]:kept_start[t + 1]]``, a view
+    of ``kept``, the rows the force pass
+    (:func:`psph.physics.hydro.hydro_forces_kept`) would select with the same
+    cutoff.  Nothing is kept (``kept_start`` empty) when ``kept`` cannot hold
+    them all, or is empty.
 
     Dispatches once per call to a copy of the loop specialised to the kernel
     and dimension (the kernel's branches fold away).  Every copy sums over
@@ -35,51 +61,52 @@ def density_sum(targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
     if code == GASPHER:
         if dim == 3:
             return _density_loop(GASPHER, 3, targets, pos, mass, h, cell_coord, cell_start,
-                                 dims, offsets, norm, support, self_term)
+                                 dims, offsets, norm, support, self_term, kept)
         if dim == 2:
             return _density_loop(GASPHER, 2, targets, pos, mass, h, cell_coord, cell_start,
-                                 dims, offsets, norm, support, self_term)
+                                 dims, offsets, norm, support, self_term, kept)
     elif code == GAUSSIAN:
         if dim == 3:
             return _density_loop(GAUSSIAN, 3, targets, pos, mass, h, cell_coord, cell_start,
-                                 dims, offsets, norm, support, self_term)
+                                 dims, offsets, norm, support, self_term, kept)
         if dim == 2:
             return _density_loop(GAUSSIAN, 2, targets, pos, mass, h, cell_coord, cell_start,
-                                 dims, offsets, norm, support, self_term)
+                                 dims, offsets, norm, support, self_term, kept)
     elif code == CUBIC:
         if dim == 3:
             return _density_loop(CUBIC, 3, targets, pos, mass, h, cell_coord, cell_start,
-                                 dims, offsets, norm, support, self_term)
+                                 dims, offsets, norm, support, self_term, kept)
         if dim == 2:
             return _density_loop(CUBIC, 2, targets, pos, mass, h, cell_coord, cell_start,
-                                 dims, offsets, norm, support, self_term)
+                                 dims, offsets, norm, support, self_term, kept)
     elif code == QUINTIC:
         if dim == 3:
             return _density_loop(QUINTIC, 3, targets, pos, mass, h, cell_coord, cell_start,
-                                 dims, offsets, norm, support, self_term)
+                                 dims, offsets, norm, support, self_term, kept)
     elif code == WENDLAND_C2:
         if dim == 3:
             return _density_loop(WENDLAND_C2, 3, targets, pos, mass, h, cell_coord, cell_start,
-                                 dims, offsets, norm, support, self_term)
+                                 dims, offsets, norm, support, self_term, kept)
     elif code == WENDLAND_C4:
         if dim == 3:
             return _density_loop(WENDLAND_C4, 3, targets, pos, mass, h, cell_coord, cell_start,
-                                 dims, offsets, norm, support, self_term)
+                                 dims, offsets, norm, support, self_term, kept)
     # 1D (all kernels), 2D quintic and Wendland (a copy each costs ~3 s of compile
     # time in every fresh checkout) and anything else: the generic loop, branching per pair
     return _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start,
-                         dims, offsets, norm, support, self_term)
+                         dims, offsets, norm, support, self_term, kept)
 
 
 @njit(inline="always", error_model="numpy")
 def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
-                  norm, support, self_term):
-    """The density loop; inlined into :func:`density_sum` once per (code, dim).
+                  norm, support, self_term, kept):
+    """The density loop; inlined into :func:`density_sum_keep` once per (code, dim).
 
     Each target selects the rows inside its cutoff from its cell's candidate
     list (built once per cell, :func:`psph.neighbours.cell_candidates`),
     evaluates W for all of them in one vectorised loop, then sums in that
-    order.
+    order.  The selected rows are written one target after the other into
+    ``kept`` while it has room, else into a scratch row.
     """
     n = targets.size
     rho = np.empty(n)
@@ -89,7 +116,10 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
     npart = pos.shape[0]
     cand_row = np.empty(npart, dtype=np.int64)
     cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
+    scratch = np.empty(npart, dtype=np.int32)
+    keeping = kept.size > 0
+    kept_start = np.zeros(n + 1 if keeping else 0, dtype=np.int64)
+    at = 0
     dist2 = np.empty(npart)
     w_row = np.empty(npart)
     nc = 0
@@ -103,8 +133,15 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
             last = cell
         hi = h[i]
         cut2 = (support * hi) * (support * hi)
-        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
-                          rows, dist2)
+        if keeping and at + nc > kept.size:
+            keeping = False            # over the budget: the force pass selects again
+        rows = kept if keeping else scratch
+        a = at if keeping else 0
+        m = select_within_at(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
+                             rows, a, dist2)
+        if keeping:
+            at += m
+            kept_start[t + 1] = at
         # W of every selected row first, in a loop without calls or branches
         # that the compiler vectorises (exp is psph.vexp's), then the sum in
         # the rows' order: the same operations as one loop doing both
@@ -112,7 +149,7 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
         acc = 0.0
         cnt = 0
         for k in range(m):
-            j = rows[k]
+            j = rows[a + k]
             if j == i:
                 if self_term:
                     acc += mass[j] * kernel_w(code, dim, 0.0, hi, norm, support)
@@ -123,7 +160,9 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
             cnt += 1
         rho[t] = acc
         nngb[t] = cnt
-    return rho, nngb
+    if not keeping:
+        return rho, nngb, kept_start[:0], kept[:0]
+    return rho, nngb, kept_start, kept[:at]
 
 
 @njit(cache=True)

@@ -26,7 +26,7 @@ from numba import njit
 
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
                           kernel_f, kernel_f_rows)
-from psph.neighbours import cell_candidates, offset_runs, select_within
+from psph.neighbours import cell_candidates, kept_distances, offset_runs, select_within_at
 
 NO_VISCOSITY, MONAGHAN, PRESSURE_MULTIPLIED = 0, 1, 2
 
@@ -71,7 +71,23 @@ def _pair_terms(av, alpha, beta, xi2, hi, pi_r, pj_r, ci, cj, rhoi, rhoj, vdotx,
 @njit(cache=True, error_model="numpy")
 def hydro_forces(targets, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_start, dims,
                  offsets, code, dim, norm, support, av, alpha, beta, xi):
+    """Accelerations, du/dt and signal speeds of the sorted rows ``targets``:
+    :func:`hydro_forces_kept` selecting every target's rows itself."""
+    return hydro_forces_kept(targets, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_start,
+                             dims, offsets, code, dim, norm, support, av, alpha, beta, xi,
+                             np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32))
+
+
+@njit(cache=True, error_model="numpy")
+def hydro_forces_kept(targets, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_start, dims,
+                      offsets, code, dim, norm, support, av, alpha, beta, xi, kept_start,
+                      kept_rows):
     """Accelerations, du/dt and signal speeds of the sorted rows ``targets``.
+
+    ``kept_start``, ``kept_rows``: the rows the density pass selected for the
+    same targets, cutoff and positions (:func:`psph.physics.density.density_sum_keep`),
+    read instead of selecting them again; empty: select them.  Either way
+    the same rows in the same order, so the same bits.
 
     ``xi`` is the softening of mu in units of h (xi^2 = (xi h)^2 << h^2).
     The signal speed is c_i + 1.2 (alpha c_i + beta max_j |mu_ij|), the
@@ -85,53 +101,63 @@ def hydro_forces(targets, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_sta
     if code == GASPHER:
         if dim == 3:
             return _hydro_loop(GASPHER, 3, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi,
+                               kept_start, kept_rows)
         if dim == 2:
             return _hydro_loop(GASPHER, 2, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi,
+                               kept_start, kept_rows)
     elif code == GAUSSIAN:
         if dim == 3:
             return _hydro_loop(GAUSSIAN, 3, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi,
+                               kept_start, kept_rows)
         if dim == 2:
             return _hydro_loop(GAUSSIAN, 2, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi,
+                               kept_start, kept_rows)
     elif code == CUBIC:
         if dim == 3:
             return _hydro_loop(CUBIC, 3, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi,
+                               kept_start, kept_rows)
         if dim == 2:
             return _hydro_loop(CUBIC, 2, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi,
+                               kept_start, kept_rows)
     elif code == QUINTIC:
         if dim == 3:
             return _hydro_loop(QUINTIC, 3, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+                               cell_start, dims, offsets, norm, support, av, alpha, beta, xi,
+                               kept_start, kept_rows)
     elif code == WENDLAND_C2:
         if dim == 3:
             return _hydro_loop(WENDLAND_C2, 3, targets, pos, vel, mass, h, rho, pres, cs,
                                cell_coord, cell_start, dims, offsets, norm, support, av, alpha,
-                               beta, xi)
+                               beta, xi, kept_start, kept_rows)
     elif code == WENDLAND_C4:
         if dim == 3:
             return _hydro_loop(WENDLAND_C4, 3, targets, pos, vel, mass, h, rho, pres, cs,
                                cell_coord, cell_start, dims, offsets, norm, support, av, alpha,
-                               beta, xi)
+                               beta, xi, kept_start, kept_rows)
     # 1D (all kernels), 2D quintic and Wendland (a copy each costs ~3 s of compile
     # time in every fresh checkout) and anything else: the generic loop
     return _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                       cell_start, dims, offsets, norm, support, av, alpha, beta, xi)
+                       cell_start, dims, offsets, norm, support, av, alpha, beta, xi, kept_start,
+                       kept_rows)
 
 
 @njit(inline="always", error_model="numpy")
 def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_start,
-                dims, offsets, norm, support, av, alpha, beta, xi):
-    """The force loop; inlined into :func:`hydro_forces` once per (code, dim).
+                dims, offsets, norm, support, av, alpha, beta, xi, kept_start, kept_rows):
+    """The force loop; inlined into :func:`hydro_forces_kept` once per (code, dim).
 
-    Candidates come from the target's cell list and are selected branch-free
-    (:mod:`psph.neighbours`), their kernel gradients evaluated in one
-    vectorised loop; p / rho^2 is computed once per particle with
-    the expression the pair loop used, so its bits are unchanged.
+    A target's rows are the density pass's kept rows (their r^2 recomputed
+    with the selection's expression) or, without them, candidates from the
+    target's cell list selected branch-free (:mod:`psph.neighbours`); their
+    kernel gradients are evaluated in one vectorised loop; p / rho^2 is
+    computed once per particle with the expression the pair loop used, so
+    its bits are unchanged.
     """
     n = targets.size
     acc = np.zeros((n, 3))
@@ -142,20 +168,17 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
     for j in range(npart):
         p_over_rho2[j] = pres[j] / (rho[j] * rho[j])
     runs = offset_runs(offsets)
-    cand_row = np.empty(npart, dtype=np.int64)
-    cand_pos = np.empty((3, npart))
-    rows = np.empty(npart, dtype=np.int64)
+    reuse = kept_start.size > 0
+    cand_row = np.empty(0 if reuse else npart, dtype=np.int64)
+    cand_pos = np.empty((3, 0 if reuse else npart))
+    scratch = np.empty(0 if reuse else npart, dtype=np.int32)
+    rows = kept_rows if reuse else scratch
     dist2 = np.empty(npart)
     f_row = np.empty(npart)
     nc = 0
     last = (-1, -1, -1)
     for t in range(n):
         i = targets[t]
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            last = cell
         hi = h[i]
         cut2 = (support * hi) * (support * hi)
         xi2 = (xi * hi) * (xi * hi)
@@ -168,7 +191,18 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
         vz = vel[i, 2]
         ci = cs[i]
         rhoi = rho[i]
-        m = select_within(px, py, pz, cut2, nc, cand_row, cand_pos, rows, dist2)
+        if reuse:
+            a = kept_start[t]
+            m = kept_start[t + 1] - a
+            kept_distances(px, py, pz, pos, rows, a, m, dist2)
+        else:
+            cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
+            if cell != last:
+                nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
+                                     cand_row, cand_pos)
+                last = cell
+            a = 0
+            m = select_within_at(px, py, pz, cut2, nc, cand_row, cand_pos, rows, 0, dist2)
         # (dW/dr)/r of every selected row first, in a loop without calls or
         # branches that the compiler vectorises (exp is psph.vexp's); the pair
         # loop below then reads it, with the same bits as computing it there
@@ -182,7 +216,7 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
             r2 = dist2[k]
             if r2 == 0.0:
                 continue
-            j = rows[k]
+            j = rows[a + k]
             dx = px - pos[j, 0]
             dy = py - pos[j, 1]
             dz = pz - pos[j, 2]
