@@ -354,7 +354,7 @@ def kernel_f_rows(code, dim, dist2, m, h, norm, support, out):
         out[k] = kernel_f(code, dim, dist2[k], h, norm, support)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _w_array(code, dim, r2, h, norm, support):
     out = np.empty_like(r2)
     for i in range(r2.size):
@@ -362,7 +362,7 @@ def _w_array(code, dim, r2, h, norm, support):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _f_array(code, dim, r2, h, norm, support):
     out = np.empty_like(r2)
     for i in range(r2.size):

@@ -21,6 +21,12 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
+# Every compiled (not inlined) function here says fastmath=False although it is numba's
+# default: numba passes a caller's fastmath on to the callees that do not set it, and
+# keeps one compiled version per signature.  Called first from the fast mode's loops,
+# select_within would otherwise be compiled with fused multiply-adds in r^2 and then
+# serve the bitwise loops too (their bits would depend on which loop ran first).
+
 
 #: more cells than this (and than 8 per particle) in one rank's block is refused:
 #: the cell index alone would take > 0.5 GB, and far beyond it int64 cell
@@ -152,7 +158,7 @@ def build_cell_grid(position: np.ndarray, ids: np.ndarray, cutoff: float, dim: i
 CELL_SORT_MAX = 64
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _cell_extent(position, dim, cell_size):
     """min and max over the rows of floor(x_a / cell_size) on the first ``dim`` axes."""
     cmin = np.full(dim, np.inf)
@@ -165,7 +171,7 @@ def _cell_extent(position, dim, cell_size):
     return cmin, cmax
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _sort_into_cells(position, ids, dim, cell_size, lo, dims, sort_max):
     """Rows sorted by (linear cell, id), stable: a counting sort by cell, then an insertion
     sort by id within each cell (the order of ``np.lexsort((ids, cell))``).
@@ -216,7 +222,7 @@ def _sort_into_cells(position, ids, dim, cell_size, lo, dims, sort_max):
     return order, cell_start, coord, False
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def neighbour_counts(targets, pos, cell_coord, cell_start, dims, offsets, cutoff):
     """Number of particles within ``cutoff`` of each target (self excluded)."""
     out = np.zeros(targets.size, dtype=np.int64)
@@ -254,7 +260,7 @@ def knn_smoothing_length(position: np.ndarray, dim: int, n_neighbours: int) -> n
     return d[:, -1]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def offset_runs(offsets):
     """Group the offsets into runs of consecutive x offsets: (m, 4) rows oy, oz, ox0, ox1.
 
@@ -297,7 +303,7 @@ def push_candidate(j, pos, cand_row, cand_pos, nc):
     return nc + 1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, fastmath=False, error_model="numpy")
 def cell_candidates(cx, cy, cz, pos, cell_start, dims, runs, cand_row, cand_pos):
     """Every row of the neighbour cells of cell (cx, cy, cz), in the loops' order.
 
@@ -329,7 +335,78 @@ def cell_candidates(cx, cy, cz, pos, cell_start, dims, runs, cand_row, cand_pos)
     return nc
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, fastmath=False, error_model="numpy")
+def cell_targets(t, targets, pos, h, cell_coord, support, box):
+    """The targets t .. end - 1 that share target t's cell (targets come in cell order),
+    their bounding box ``box`` = (x0, y0, z0, x1, y1, z1) and their largest cutoff^2.
+
+    Returns (end, cut2): :func:`prune_candidates` then drops the candidates that
+    no target of the cell can reach.
+    """
+    i = targets[t]
+    c0 = cell_coord[i, 0]
+    c1 = cell_coord[i, 1]
+    c2 = cell_coord[i, 2]
+    for a in range(3):
+        box[a] = pos[i, a]
+        box[3 + a] = pos[i, a]
+    hmax = h[i]
+    end = t + 1
+    while end < targets.size:
+        j = targets[end]
+        if cell_coord[j, 0] != c0 or cell_coord[j, 1] != c1 or cell_coord[j, 2] != c2:
+            break
+        for a in range(3):
+            box[a] = min(box[a], pos[j, a])
+            box[3 + a] = max(box[3 + a], pos[j, a])
+        hmax = max(hmax, h[j])
+        end += 1
+    return end, (support * hmax) * (support * hmax)
+
+
+#: :func:`prune_candidates` keeps a candidate whose distance^2 to the targets' box is
+#: below cut2 * (1 + PRUNE_MARGIN) (plus the coordinates' rounding): a superset of the
+#: rows any target selects, whose r^2 is computed differently
+PRUNE_MARGIN = 2.0 ** -20
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def prune_candidates(nc, cand_row, cand_pos, box, cut2):
+    """Keep, in order, the candidates within the cutoff of the box ``box``; returns their
+    number.  Branch-free compaction, as in :func:`select_within`.
+
+    Every row that a target inside the box selects (r^2 < cut2) lies within
+    sqrt(cut2) of the box, so pruning never changes a selection, only its cost
+    (27 cells of the cutoff's size hold 6.4 times the cutoff sphere's volume,
+    the points within the cutoff of one cell 4.9 times).
+    """
+    x0 = box[0]
+    y0 = box[1]
+    z0 = box[2]
+    x1 = box[3]
+    y1 = box[4]
+    z1 = box[5]
+    # the gaps' rounding is below 2^-50 of the coordinates' magnitude
+    slack = 2.0 ** -40 * (abs(x0) + abs(x1) + abs(y0) + abs(y1) + abs(z0) + abs(z1))
+    lim = cut2 * (1.0 + PRUNE_MARGIN)
+    m = 0
+    for k in range(nc):
+        x = cand_pos[0, k]
+        y = cand_pos[1, k]
+        z = cand_pos[2, k]
+        gx = max(max(x0 - x, x - x1) - slack, 0.0)
+        gy = max(max(y0 - y, y - y1) - slack, 0.0)
+        gz = max(max(z0 - z, z - z1) - slack, 0.0)
+        d2 = gx * gx + gy * gy + gz * gz
+        cand_row[m] = cand_row[k]
+        cand_pos[0, m] = x
+        cand_pos[1, m] = y
+        cand_pos[2, m] = z
+        m += d2 < lim
+    return m
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
 def select_within(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, dist2):
     """Candidates with not r^2 >= cut2, in candidate order: ``rows[:m]``, ``dist2[:m]``.
 
@@ -340,7 +417,7 @@ def select_within(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, dist2):
     return select_within_at(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, 0, dist2)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, fastmath=False, error_model="numpy")
 def select_within_at(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, at, dist2):
     """:func:`select_within` writing the rows to ``rows[at:at + m]`` (which must have room
     for ``nc``; any integer type), the distances to ``dist2[:m]``.  Returns m."""
@@ -365,14 +442,14 @@ def kept_distances(px, py, pz, pos, kept_rows, a, m, dist2):
     """r^2 of the rows ``kept_rows[a:a + m]`` from (px, py, pz) into ``dist2[:m]``, with
     :func:`select_within`'s expression (the same bits as when they were selected)."""
     for k in range(m):
-        j = kept_rows[a + k]
+        j = np.uint64(kept_rows[a + k])    # unsigned: no negative-index fix-up per access
         dx = px - pos[j, 0]
         dy = py - pos[j, 1]
         dz = pz - pos[j, 2]
         dist2[k] = dx * dx + dy * dy + dz * dz
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def walk_buffers(npart, offsets):
     """Scratch space of a loop over targets with :func:`neighbours_within`.
 
@@ -418,7 +495,7 @@ def neighbours_within(i, radius, pos, cell_coord, cell_start, dims, runs, cand_r
 SELECT_MARGIN = 1.0 + 2.0 ** -30
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, fastmath=False, error_model="numpy")
 def reach_candidates(cx, cy, cz, reach, pos, cell_start, dims, cand_row, cand_pos):
     """Every row of the cells within ``reach`` cells of cell (cx, cy, cz), ascending.
 
@@ -459,7 +536,7 @@ def reach_candidates(cx, cy, cz, reach, pos, cell_start, dims, cand_row, cand_po
     return nc
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def reach_buffers(npart):
     """Scratch space of a loop over targets with :func:`neighbours_reaching`.
 
@@ -496,7 +573,7 @@ def neighbours_reaching(i, radius, cell_size, pos, cell_coord, cell_start, dims,
                          cand_pos, rows, dist2)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, fastmath=False, error_model="numpy")
 def scatter_neighbours(target_of_row, radius, walk, cell_size, pos, cell_coord, cell_start, dims):
     """The pairs a target's own walk misses: rows whose larger radius reaches it.
 
@@ -594,7 +671,7 @@ def merge_scatter(m, rows, dist2, lo, hi, sc_rows, sc_d2):
 HISTOGRAM_OCTAVES = 128
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, fastmath=False, error_model="numpy")
 def support_histogram(h, pos, support, dim, per_octave):
     """Counts of the supports ``support * h`` in bins of 1/per_octave octave, and extremes.
 
@@ -618,7 +695,7 @@ def support_histogram(h, pos, support, dim, per_octave):
     return counts, ext
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def median_bin_edge(counts, per_octave):
     """The upper edge of the bin of :func:`support_histogram` that holds the median."""
     nb = counts.size

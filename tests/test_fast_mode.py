@@ -104,3 +104,49 @@ def test_smoothing_lengths_that_differ_stop_the_run():
     sim.store["smoothing_length"][0] *= 1.01
     with pytest.raises(SimulationError, match="one smoothing length"):
         sim.compute_forces()
+
+
+LEAK_CHECK = r"""
+import sys
+import numpy as np
+from numba import njit
+from psph.neighbours import select_within
+
+@njit(cache=True, fastmath=True)
+def fast_caller(x, nc, cand_row, cand_pos, rows, dist2):
+    return select_within(x[0], x[1], x[2], 1e30, nc, cand_row, cand_pos, rows, dist2)
+
+rng = np.random.default_rng(5)
+n = 4096
+cand_pos = np.ascontiguousarray(rng.uniform(-1.0, 1.0, (3, n)))
+cand_row = np.arange(n, dtype=np.int64)
+x = rng.uniform(-1.0, 1.0, 3)
+rows, dist2 = np.empty(n, dtype=np.int64), np.empty(n)
+if sys.argv[1] == "fast":
+    fast_caller(x, n, cand_row, cand_pos, rows, dist2)   # compiles and caches select_within
+else:
+    select_within(x[0], x[1], x[2], 1e30, n, cand_row, cand_pos, rows, dist2)
+    d = x[:, None] - cand_pos
+    ref = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    print(int(np.count_nonzero(dist2 != ref)))
+"""
+
+
+def test_fast_mode_callers_do_not_compile_the_shared_selection_with_fastmath(tmp_path):
+    # given an empty numba cache whose first compilation of select_within comes from a
+    # cached fastmath function (as the fast mode's loops call it), when a later process's bitwise
+    # call loads it from the cache, then r^2 has the unfused bits (dx*dx + dy*dy + dz*dz
+    # rounded after each operation) for every one of 4096 candidates (before select_within
+    # said fastmath=False, 20 % of a disc's r^2 came out fused after the fast-mode tests)
+    import subprocess
+    import sys
+
+    script = tmp_path / "leak_check.py"        # a file: a cached caller needs one
+    script.write_text(LEAK_CHECK)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    outs = [subprocess.run([sys.executable, str(script), mode], env=env,
+                           capture_output=True, text=True, timeout=600, check=True).stdout
+            for mode in ("fast", "plain")]
+    assert outs[1].strip() == "0"

@@ -15,7 +15,8 @@ from numba import njit
 
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
                           kernel_w, kernel_w_rows)
-from psph.neighbours import cell_candidates, offset_runs, select_within_at
+from psph.neighbours import (cell_candidates, cell_targets, offset_runs, prune_candidates,
+                             select_within_at)
 
 
 @njit(cache=True, error_model="numpy")
@@ -122,15 +123,17 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
     at = 0
     dist2 = np.empty(npart)
     w_row = np.empty(npart)
+    box = np.empty(6)
     nc = 0
-    last = (-1, -1, -1)
+    group_end = 0
     for t in range(n):
         i = targets[t]
-        cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-        if cell != last:
-            nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                 cand_row, cand_pos)
-            last = cell
+        if t == group_end:
+            # the next targets of this cell share one candidate list, pruned to their box
+            group_end, cut2max = cell_targets(t, targets, pos, h, cell_coord, support, box)
+            nc = cell_candidates(cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2], pos,
+                                 cell_start, dims, runs, cand_row, cand_pos)
+            nc = prune_candidates(nc, cand_row, cand_pos, box, cut2max)
         hi = h[i]
         cut2 = (support * hi) * (support * hi)
         if keeping and at + nc > kept.size:
@@ -156,7 +159,7 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
                 continue
             if dist2[k] == 0.0 and singular:
                 continue
-            acc += mass[j] * w_row[k]
+            acc += mass[np.uint64(j)] * w_row[k]     # unsigned: no negative-index fix-up
             cnt += 1
         rho[t] = acc
         nngb[t] = cnt

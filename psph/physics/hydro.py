@@ -26,7 +26,8 @@ from numba import njit
 
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
                           kernel_f, kernel_f_rows)
-from psph.neighbours import cell_candidates, kept_distances, offset_runs, select_within_at
+from psph.neighbours import (cell_candidates, cell_targets, kept_distances, offset_runs,
+                             prune_candidates, select_within_at)
 
 NO_VISCOSITY, MONAGHAN, PRESSURE_MULTIPLIED = 0, 1, 2
 
@@ -175,8 +176,9 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
     rows = kept_rows if reuse else scratch
     dist2 = np.empty(npart)
     f_row = np.empty(npart)
+    box = np.empty(6)
     nc = 0
-    last = (-1, -1, -1)
+    group_end = 0
     for t in range(n):
         i = targets[t]
         hi = h[i]
@@ -196,11 +198,11 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
             m = kept_start[t + 1] - a
             kept_distances(px, py, pz, pos, rows, a, m, dist2)
         else:
-            cell = (cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2])
-            if cell != last:
-                nc = cell_candidates(cell[0], cell[1], cell[2], pos, cell_start, dims, runs,
-                                     cand_row, cand_pos)
-                last = cell
+            if t == group_end:
+                group_end, cut2max = cell_targets(t, targets, pos, h, cell_coord, support, box)
+                nc = cell_candidates(cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2],
+                                     pos, cell_start, dims, runs, cand_row, cand_pos)
+                nc = prune_candidates(nc, cand_row, cand_pos, box, cut2max)
             a = 0
             m = select_within_at(px, py, pz, cut2, nc, cand_row, cand_pos, rows, 0, dist2)
         # (dW/dr)/r of every selected row first, in a loop without calls or
@@ -216,7 +218,7 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
             r2 = dist2[k]
             if r2 == 0.0:
                 continue
-            j = rows[a + k]
+            j = np.uint64(rows[a + k])     # unsigned: no negative-index fix-up per array
             dx = px - pos[j, 0]
             dy = py - pos[j, 1]
             dz = pz - pos[j, 2]
