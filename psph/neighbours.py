@@ -248,6 +248,40 @@ def neighbour_counts(targets, pos, cell_coord, cell_start, dims, offsets, cutoff
     return out
 
 
+def take_sorted(owned: np.ndarray, ghosts: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """``np.concatenate((owned, ghosts))[order]`` without the concatenated copy.
+
+    The grid's ``order`` maps sorted rows to rows of owned-then-ghosts; one pass
+    reads each row from whichever array holds it (the same values: a copy).
+    """
+    a = np.ascontiguousarray(owned)
+    b = np.ascontiguousarray(ghosts, dtype=a.dtype)
+    if b.shape[1:] != a.shape[1:]:
+        raise ValueError(f"owned rows {a.shape[1:]} and ghost rows {b.shape[1:]} differ")
+    width = int(np.prod(a.shape[1:], dtype=np.int64))
+    if a.dtype == np.bool_:
+        out = _take_rows(a.view(np.uint8).reshape(len(a), width),
+                         b.view(np.uint8).reshape(len(b), width), order).view(np.bool_)
+    else:
+        out = _take_rows(a.reshape(len(a), width), b.reshape(len(b), width), order)
+    return out.reshape((len(order),) + a.shape[1:])
+
+
+@njit(cache=True, fastmath=False)
+def _take_rows(a, b, order):
+    n = a.shape[0]
+    out = np.empty((order.size, a.shape[1]), dtype=a.dtype)
+    for k in range(order.size):
+        o = order[k]
+        if o < n:
+            for c in range(a.shape[1]):
+                out[k, c] = a[o, c]
+        else:
+            for c in range(a.shape[1]):
+                out[k, c] = b[o - n, c]
+    return out
+
+
 def knn_smoothing_length(position: np.ndarray, dim: int, n_neighbours: int) -> np.ndarray:
     """Distance to the n-th nearest neighbour of every point (scipy cKDTree).
 

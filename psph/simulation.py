@@ -25,7 +25,7 @@ from psph import integrate
 from psph.blocksteps import FIELDS as BLOCK_FIELDS, BlockClock
 from psph.kernels import get_kernel
 from psph.neighbours import (MAX_CELLS, GridTooLarge, build_cell_grid, median_bin_edge,
-                             support_histogram)
+                             support_histogram, take_sorted)
 from psph.particles import ParticleStore
 from psph.physics.asph import FORMS as ADAPTIVE_FORMS, GRAD_H, NOT_CONVERGED, OUTGREW, \
     SYMMETRISED, SYMMETRISED_OMEGA
@@ -448,9 +448,9 @@ class Simulation:
         for t in self._pass["force"]:
             carried.update({f: s[f] for f in t.ghost_fields})
         second = self.domain.ghost_update(carried)
-        rho_s = np.concatenate((s["density"], second["density"]))[grid.order]
-        p_s = np.concatenate((pres, second["pressure"]))[grid.order]
-        c_s = np.concatenate((s["sound_speed"], second["sound_speed"]))[grid.order]
+        rho_s = take_sorted(s["density"], second["density"], grid.order)
+        p_s = take_sorted(pres, second["pressure"], grid.order)
+        c_s = take_sorted(s["sound_speed"], second["sound_speed"], grid.order)
         self.hydro.count("force")
         if ph.general_loop:
             def sorted_field(name):
@@ -618,7 +618,7 @@ class Simulation:
                 "grown to the box size; enlarge the periodic box (more particles) or lower "
                 "kernel.eta") from None
         # (no ghosts, as in a serial run without periodic axes: no copies)
-        ext = {key: np.concatenate((owned[key], ghosts[key])) for key in owned} \
+        ext = {key: np.concatenate((owned[key], ghosts[key])) for key in ("position", "ids")} \
             if len(ghosts["position"]) else owned
         try:
             grid = build_cell_grid(ext["position"], ext["ids"], self.cutoff, self.dim,
@@ -629,7 +629,7 @@ class Simulation:
             raise SimulationError(
                 f"kernel.h = {self.scene.kernel.h:g} is far below the mean particle spacing "
                 f"{spacing:.3g}: {exc}; set kernel.h to 1-2 particle spacings") from None
-        srt = {key: np.ascontiguousarray(v[grid.order]) for key, v in ext.items()}
+        srt = {key: take_sorted(owned[key], ghosts[key], grid.order) for key in owned}
         inv = np.empty_like(grid.order)
         inv[grid.order] = np.arange(grid.order.size)
         where = inv[: s.n]

@@ -232,3 +232,22 @@ def test_steps_with_and_without_kept_rows_are_bitwise_equal(kernel, monkeypatch)
     # then every field is the same to the last bit
     for name in ("position", "velocity", "internal_energy", "density", "acceleration"):
         assert kept[name].tobytes() == plain[name].tobytes(), name
+
+
+@pytest.mark.parametrize("shape,dtype", [((7,), np.float64), ((7, 3), np.float64),
+                                         ((7,), np.int64), ((7,), np.bool_),
+                                         ((7, 2), np.int32)])
+def test_take_sorted_is_the_concatenated_gather(shape, dtype):
+    # given owned and ghost rows and an order over both, then take_sorted equals
+    # np.concatenate(...)[order] element for element (and in dtype and shape)
+    from psph.neighbours import take_sorted
+
+    rng = np.random.default_rng(1)
+    a = (rng.normal(size=shape) * 100).astype(dtype)
+    b = (rng.normal(size=(4,) + shape[1:]) * 100).astype(dtype)
+    order = rng.permutation(11)
+    ref = np.concatenate((a, b))[order]
+    out = take_sorted(a, b, order)
+    assert out.dtype == ref.dtype and out.shape == ref.shape
+    assert out.tobytes() == ref.tobytes()
+    assert take_sorted(a, b[:0], order[order < 7]).tobytes() == a[order[order < 7]].tobytes()
