@@ -472,15 +472,19 @@ def select_within_at(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, at, dist2):
 
 
 @njit(inline="always")
-def kept_distances(px, py, pz, pos, kept_rows, a, m, dist2):
-    """r^2 of the rows ``kept_rows[a:a + m]`` from (px, py, pz) into ``dist2[:m]``, with
-    :func:`select_within`'s expression (the same bits as when they were selected)."""
+def kept_offsets(px, py, pz, pos, kept_rows, a, m, dx, dy, dz, dist2):
+    """x_i - x_j of the rows j = ``kept_rows[a:a + m]`` into ``dx[:m]``, ``dy``, ``dz``,
+    and their r^2 into ``dist2[:m]``, with :func:`select_within`'s expressions (the same
+    bits as when they were selected)."""
     for k in range(m):
         j = np.uint64(kept_rows[a + k])    # unsigned: no negative-index fix-up per access
-        dx = px - pos[j, 0]
-        dy = py - pos[j, 1]
-        dz = pz - pos[j, 2]
-        dist2[k] = dx * dx + dy * dy + dz * dz
+        x = px - pos[j, 0]
+        y = py - pos[j, 1]
+        z = pz - pos[j, 2]
+        dx[k] = x
+        dy[k] = y
+        dz[k] = z
+        dist2[k] = x * x + y * y + z * z
 
 
 @njit(cache=True, fastmath=False)

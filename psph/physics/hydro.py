@@ -26,7 +26,7 @@ from numba import njit
 
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
                           kernel_f, kernel_f_rows)
-from psph.neighbours import (cell_candidates, cell_targets, kept_distances, offset_runs,
+from psph.neighbours import (cell_candidates, cell_targets, kept_offsets, offset_runs,
                              prune_candidates, select_within_at)
 
 NO_VISCOSITY, MONAGHAN, PRESSURE_MULTIPLIED = 0, 1, 2
@@ -175,6 +175,10 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
     scratch = np.empty(0 if reuse else npart, dtype=np.int32)
     rows = kept_rows if reuse else scratch
     dist2 = np.empty(npart)
+    sel2 = np.empty(0 if reuse else npart)
+    dx_row = np.empty(npart)
+    dy_row = np.empty(npart)
+    dz_row = np.empty(npart)
     f_row = np.empty(npart)
     box = np.empty(6)
     nc = 0
@@ -196,7 +200,6 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
         if reuse:
             a = kept_start[t]
             m = kept_start[t + 1] - a
-            kept_distances(px, py, pz, pos, rows, a, m, dist2)
         else:
             if t == group_end:
                 group_end, cut2max = cell_targets(t, targets, pos, h, cell_coord, support, box)
@@ -204,7 +207,9 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
                                      pos, cell_start, dims, runs, cand_row, cand_pos)
                 nc = prune_candidates(nc, cand_row, cand_pos, box, cut2max)
             a = 0
-            m = select_within_at(px, py, pz, cut2, nc, cand_row, cand_pos, rows, 0, dist2)
+            m = select_within_at(px, py, pz, cut2, nc, cand_row, cand_pos, rows, 0, sel2)
+        # the offsets and r^2 of the rows, each j's position read once
+        kept_offsets(px, py, pz, pos, rows, a, m, dx_row, dy_row, dz_row, dist2)
         # (dW/dr)/r of every selected row first, in a loop without calls or
         # branches that the compiler vectorises (exp is psph.vexp's); the pair
         # loop below then reads it, with the same bits as computing it there
@@ -219,9 +224,9 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
             if r2 == 0.0:
                 continue
             j = np.uint64(rows[a + k])     # unsigned: no negative-index fix-up per array
-            dx = px - pos[j, 0]
-            dy = py - pos[j, 1]
-            dz = pz - pos[j, 2]
+            dx = dx_row[k]
+            dy = dy_row[k]
+            dz = dz_row[k]
             f = f_row[k]
             dvx = vx - vel[j, 0]
             dvy = vy - vel[j, 1]
