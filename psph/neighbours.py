@@ -403,6 +403,12 @@ def cell_targets(t, targets, pos, h, cell_coord, support, box):
 #: rows any target selects, whose r^2 is computed differently
 PRUNE_MARGIN = 2.0 ** -20
 
+#: the loops prune a cell's candidates only for at least this many targets in the cell:
+#: pruning scans the list once, each target's selection then scans a quarter less, so it
+#: pays where many targets share the list (cells_per_cutoff 1: 14-24 in 3D at 60-95
+#: neighbours; at cells_per_cutoff 2 and 3, 2-3 and fewer, it made the loops slower)
+PRUNE_MIN_TARGETS = 6
+
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def prune_candidates(nc, cand_row, cand_pos, box, cut2):

@@ -15,8 +15,8 @@ from numba import njit
 
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
                           kernel_w, kernel_w_rows)
-from psph.neighbours import (cell_candidates, cell_targets, offset_runs, prune_candidates,
-                             select_within_at)
+from psph.neighbours import (PRUNE_MIN_TARGETS, cell_candidates, cell_targets, offset_runs,
+                             prune_candidates, select_within_at)
 
 
 @njit(cache=True, error_model="numpy")
@@ -133,7 +133,8 @@ def _density_loop(code, dim, targets, pos, mass, h, cell_coord, cell_start, dims
             group_end, cut2max = cell_targets(t, targets, pos, h, cell_coord, support, box)
             nc = cell_candidates(cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2], pos,
                                  cell_start, dims, runs, cand_row, cand_pos)
-            nc = prune_candidates(nc, cand_row, cand_pos, box, cut2max)
+            if group_end - t >= PRUNE_MIN_TARGETS:
+                nc = prune_candidates(nc, cand_row, cand_pos, box, cut2max)
         hi = h[i]
         cut2 = (support * hi) * (support * hi)
         if keeping and at + nc > kept.size:

@@ -26,8 +26,8 @@ from numba import njit
 
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
                           kernel_f, kernel_f_rows)
-from psph.neighbours import (cell_candidates, cell_targets, kept_offsets, offset_runs,
-                             prune_candidates, select_within_at)
+from psph.neighbours import (PRUNE_MIN_TARGETS, cell_candidates, cell_targets, kept_offsets,
+                             offset_runs, prune_candidates, select_within_at)
 
 NO_VISCOSITY, MONAGHAN, PRESSURE_MULTIPLIED = 0, 1, 2
 
@@ -205,7 +205,8 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
                 group_end, cut2max = cell_targets(t, targets, pos, h, cell_coord, support, box)
                 nc = cell_candidates(cell_coord[i, 0], cell_coord[i, 1], cell_coord[i, 2],
                                      pos, cell_start, dims, runs, cand_row, cand_pos)
-                nc = prune_candidates(nc, cand_row, cand_pos, box, cut2max)
+                if group_end - t >= PRUNE_MIN_TARGETS:
+                    nc = prune_candidates(nc, cand_row, cand_pos, box, cut2max)
             a = 0
             m = select_within_at(px, py, pz, cut2, nc, cand_row, cand_pos, rows, 0, sel2)
         # the offsets and r^2 of the rows, each j's position read once
