@@ -17,7 +17,7 @@ after each step.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,7 +33,8 @@ from psph.physics.asph import (density_symmetrised, hydro_forces_variable_h, ome
                                symmetric_pairs,
                                solve_smoothing_lengths)
 from psph.physics.capped import cap_radii2, density_capped, hydro_forces_capped
-from psph.physics.density import KEEP_ROWS, density_sum, density_sum_keep, volume_self_term
+from psph.physics.density import (KEEP_ROWS, NOTHING_KEPT, density_sum, density_sum_keep,
+                                  volume_self_term)
 from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
 from psph.physics.hydro import AV_FORMS, hydro_forces_kept
 from psph.physics.pairs_once import (density_pairs_once, half_offsets, hydro_pairs_once,
@@ -75,9 +76,6 @@ class SimulationError(RuntimeError):
 #: (support 4 h: the cutoff must be at least 4; at 2 h the cubic's own density error on a
 #: 0.3 dx jittered lattice is below 1 % from h = dx, at h it is 4-8 %)
 SHEPARD_H = 2.0
-
-#: the force pass's "select the rows yourself" (no rows kept by the density pass)
-_NOTHING_KEPT = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32))
 
 
 @dataclass
@@ -191,6 +189,10 @@ class PassContext:
     cell_start: np.ndarray
     dims: np.ndarray
     grid: object
+    #: the density pass's selected rows of each target (empty: none kept), for the
+    #: passes that walk the same kernel's support
+    kept_start: np.ndarray = field(default_factory=lambda: NOTHING_KEPT[0])
+    kept_rows: np.ndarray = field(default_factory=lambda: NOTHING_KEPT[1])
 
     @property
     def offsets(self) -> np.ndarray:
@@ -389,7 +391,7 @@ class Simulation:
                           grid.cell_start, grid.dims, grid)
 
         self.hydro.count("density")
-        kept_start, kept_rows = _NOTHING_KEPT
+        kept_start, kept_rows = NOTHING_KEPT
         if ph.neighbour_cap:
             r2cap = self._cap_radii(targets, perm, grid, srt)
             rho, nngb = density_capped(targets, srt["position"], srt["mass"],
@@ -427,6 +429,7 @@ class Simulation:
             rho = self._shepard_density(rho, targets, perm, srt, grid)
         s["density"][perm] = rho
         s["neighbours"][perm] = nngb
+        ctx.kept_start, ctx.kept_rows = kept_start, kept_rows
         self._check_isolated()
         pressure_and_sound_speed(ph.eos, ph.gamma, ph.sound_speed, s["density"], u,
                                  s["pressure"], s["sound_speed"])

@@ -61,6 +61,7 @@ def test_a_particle_without_viscosity_of_its_own_is_as_stiff_as_its_pairs():
     # acts on both
     from psph.kernels import get_kernel
     from psph.neighbours import build_cell_grid
+    from psph.physics.density import NOTHING_KEPT
     from psph.physics.viscosity import direct_viscous_forces
 
     k = get_kernel("gasper", 3, 4.0)
@@ -74,7 +75,7 @@ def test_a_particle_without_viscosity_of_its_own_is_as_stiff_as_its_pairs():
     acc, heat, rate = direct_viscous_forces(
         np.arange(2), np.ascontiguousarray(pos[o]), np.ascontiguousarray(vel), ones,
         ones * h, ones, np.ascontiguousarray(nu), grid.cell_coord, grid.cell_start, grid.dims,
-        grid.offsets, k.code, 3, k.norm, k.support, 5.0 / 3.0, 5.0 / 3.0)
+        grid.offsets, k.code, 3, k.norm, k.support, 5.0 / 3.0, 5.0 / 3.0, *NOTHING_KEPT)
     # then both get the same rate, the pair's (the limit C_visc / rate binds both), where
     # a limit from the particle's own nu left the nu = 0 one without any
     assert rate[0] > 0 and rate[0] == rate[1]
@@ -83,3 +84,29 @@ def test_a_particle_without_viscosity_of_its_own_is_as_stiff_as_its_pairs():
     # well inside stability (|1 - 2 (5/3) 0.125| < 1)
     w_rate = -(acc[1, 1] - acc[0, 1]) / (vel[1, 1] - vel[0, 1])
     assert abs(w_rate - 5.0 / 3.0 * (rate[0] + rate[1])) < 1e-12 * w_rate
+
+
+def test_direct_viscosity_reading_the_density_pass_rows_keeps_every_bit(monkeypatch):
+    # given the quick viscous disc (GASPHER, direct Navier-Stokes viscosity, injection,
+    # accretion), when it runs 30 steps with the density pass's rows read by the force and
+    # viscosity passes and with nothing kept (each pass selecting its own rows)
+    import os
+
+    import psph.simulation as sim_module
+    from psph.scene import load_scene
+
+    scene = os.path.join(os.path.dirname(__file__), "..", "jobs", "disc_viscous.toml")
+
+    def run():
+        sim = Simulation(load_scene(scene, "quick"))
+        for _ in range(30):
+            sim.step()
+        return sim.store
+
+    kept = run()
+    monkeypatch.setattr(sim_module, "KEEP_ROWS", 0)
+    plain = run()
+    # then the particles and every field the viscosity feeds are the same to the last bit
+    assert kept.n == plain.n > 0
+    for name in ("ids", "position", "velocity", "internal_energy", "acceleration", "du_dt"):
+        assert kept[name].tobytes() == plain[name].tobytes(), name

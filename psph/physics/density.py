@@ -39,6 +39,10 @@ def density_sum(targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
 KEEP_ROWS = 112
 
 
+#: (kept_start, kept_rows) of a pass that keeps nothing: the loops select their own rows
+NOTHING_KEPT = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32))
+
+
 @njit(cache=True, error_model="numpy")
 def density_sum_keep(targets, pos, mass, h, cell_coord, cell_start, dims, offsets,
                      code, dim, norm, support, self_term, kept):

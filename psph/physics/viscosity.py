@@ -46,7 +46,8 @@ from numba import njit
 from psph.kernels import kernel_f_rows
 # numba inlines kernel_f_rows into these loops but keys their on-disk cache on this file
 # alone: after a change to psph/kernels.py, stale *.nbi/*.nbc here keep the old kernel
-from psph.neighbours import neighbours_within, walk_buffers
+from psph.neighbours import kept_offsets, neighbours_within, walk_buffers
+from psph.physics.density import NOTHING_KEPT
 from psph.physics.terms import Term
 
 CONSTANT, SHAKURA_SUNYAEV = 0, 1
@@ -177,7 +178,8 @@ def viscous_forces(targets, pos, mass, h, stress, cell_coord, cell_start, dims, 
 
 @njit(cache=True, error_model="numpy")
 def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_start, dims,
-                          offsets, code, dim, norm, support, c_shear, c_radial):
+                          offsets, code, dim, norm, support, c_shear, c_radial, kept_start,
+                          kept_rows):
     """Navier-Stokes shear force from direct second derivatives (Espanol & Revenga 2003).
 
     With F_ij = -(dW/dr)/r >= 0, K_ij = m_j (eta_i + eta_j) F_ij / (2 rho_i rho_j),
@@ -199,20 +201,36 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
     below viscosity_min_neighbours) next to a hot, viscous one is as stiff as
     its pairs (with block time steps, a limit from nu_i alone let such a
     particle take steps its pairs could not, and its heating ran away).
+
+    ``kept_start``, ``kept_rows``: the density pass's rows of the same targets,
+    kernel support and h (:func:`psph.physics.density.density_sum_keep`), read
+    instead of selecting them again (the same rows in the same order, so the
+    same bits); empty: select them.
     """
     n = targets.size
     acc = np.zeros((n, 3))
     dudt = np.zeros(n)
     rate = np.zeros(n)
+    reuse = kept_start.size > 0
     runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
+    d0_row = np.empty(pos.shape[0])
+    d1_row = np.empty(pos.shape[0])
+    d2_row = np.empty(pos.shape[0])
     f_row = np.empty(pos.shape[0])
     for t in range(n):
         i = targets[t]
         if not rho[i] > 0.0:
             continue
         hi = h[i]
-        m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs, cand_row,
-                              cand_pos, rows, dist2, state)
+        if reuse:
+            a = kept_start[t]
+            m = kept_start[t + 1] - a
+            kept_offsets(pos[i, 0], pos[i, 1], pos[i, 2], pos, kept_rows, a, m, d0_row,
+                         d1_row, d2_row, dist2)
+        else:
+            a = 0
+            m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs,
+                                  cand_row, cand_pos, rows, dist2, state)
         kernel_f_rows(code, dim, dist2, m, hi, norm, support, f_row)
         eta_i = rho[i] * nu[i]
         ax = 0.0
@@ -221,7 +239,7 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
         du = 0.0
         sf = 0.0
         for k in range(m):
-            j = rows[k]
+            j = kept_rows[a + k] if reuse else rows[k]
             r2 = dist2[k]
             if j == i or r2 == 0.0:
                 continue
@@ -345,10 +363,12 @@ class PhysicalViscosity(Term):
         rho = np.concatenate((store["density"], ghosts["density"]))[ctx.order]
         nu = np.concatenate((store["kinematic_viscosity"],
                              ghosts["kinematic_viscosity"]))[ctx.order]
+        # the density pass's rows serve when this pass walks the same kernel's support
+        kept = (ctx.kept_start, ctx.kept_rows) if k is ctx.kernel else NOTHING_KEPT
         a, heat, rate = direct_viscous_forces(
             ctx.targets, ctx.pos, ctx.vel, ctx.mass, ctx.h, rho, nu, ctx.cell_coord,
             ctx.cell_start, ctx.dims, ctx.offsets, k.code, k.dim, k.norm, k.support,
-            5.0 / 3.0, (k.dim + 2) / 3.0)
+            5.0 / 3.0, (k.dim + 2) / 3.0, *kept)
         acc[ctx.perm] += a
         du_dt[ctx.perm] += heat
         busy = np.zeros(store.n)
