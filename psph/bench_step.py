@@ -10,8 +10,9 @@ them, the density and force loops (:class:`_LoopClock`), and
 
 * particle updates per second = N / (median thread CPU time of one step);
 * pairs per second of a pass = its pairs (i, j != i inside the support, i
-  owned; the density loop's own neighbour counts, :func:`psph.bench.pair_counts`
-  for the force loop) / the median CPU time of that loop in a step;
+  owned; the density loop's own neighbour counts, also for a force loop that
+  reads the density loop's kept rows, else :func:`psph.bench.pair_counts`)
+  / the median CPU time of that loop in a step;
 * the share of the step outside the two loops = 1 - (density + force loop
   time) / step time, median over the steps;
 * memory per particle = (peak RSS from building the simulation to the last
@@ -113,9 +114,11 @@ class _LoopClock:
     :meth:`installed` swaps ``psph.simulation``'s density loops
     (``density_sum``, ``density_sum_keep``, the fast mode's and the cap's) and
     force loops for wrappers that time each call (thread CPU and wall) and
-    count its pairs, so the real step is measured without instrumenting it.  The force pass's pairs are counted by :func:`pair_counts` outside the
-    timed call; that bookkeeping time is recorded (``overhead``) and
-    subtracted from the step.
+    count its pairs, so the real step is measured without instrumenting it.
+    A force pass that reads the density pass's kept rows has that pass's
+    pairs; one that selects its own has them counted by :func:`pair_counts`
+    outside the timed call, and that bookkeeping time is recorded
+    (``overhead``) and subtracted from the step.
     """
 
     def __init__(self):
@@ -139,6 +142,11 @@ class _LoopClock:
             c0, w0 = time.thread_time(), time.perf_counter()
             out = fn(*args)
             c1, w1 = time.thread_time(), time.perf_counter()
+            if len(args) > 20 and len(args[20]):
+                # the density pass's kept rows: the same pair set as its own count
+                pairs = next(c[3] for c in reversed(self.calls) if c[0] == "density")
+                self.calls.append(("force", c1 - c0, w1 - w0, pairs, 0))
+                return out
             targets, pos, h = args[0], args[1], args[4]
             cell_coord, cell_start, dims, offsets, support = args[8:12] + (args[15],)
             cand, pairs = pair_counts(targets, pos, h, cell_coord, cell_start, dims, offsets,

@@ -19,9 +19,15 @@ def periodic_pairs(pos, radius):
     return int(tree.count_neighbors(tree, radius)) - len(pos)
 
 
-@pytest.mark.parametrize("kernel", ["wendland_c2", "gasper"])
-def test_bench_step_pair_counts_equal_a_kd_tree_neighbour_count(kernel):
-    # given the benchmark's jittered periodic lattice, when a few steps are measured
+@pytest.mark.parametrize("kernel,keep", [("wendland_c2", True), ("gasper", True),
+                                         ("gasper", False)])
+def test_bench_step_pair_counts_equal_a_kd_tree_neighbour_count(kernel, keep, monkeypatch):
+    # given the benchmark's jittered periodic lattice, when a few steps are measured (the
+    # force pass reading the density pass's rows, or, with nothing kept, selecting its
+    # own, whose pairs the benchmark then counts itself)
+    if not keep:
+        import psph.simulation as sim_module
+        monkeypatch.setattr(sim_module, "KEEP_ROWS", 0)
     record, sim = measure_step(step_scene(3, N, kernel, 3.0, NB), STEPS)
     # then each pass of the last step counted exactly the pairs that a periodic
     # k-d tree finds within the support at the final positions (the last force
