@@ -49,3 +49,22 @@ def pytest_configure(config):
     mpirun that a test starts inherits it; the results are the same to the bit.
     """
     os.environ.setdefault("OMPI_MCA_mpi_yield_when_idle", "1")
+
+
+@pytest.fixture
+def with_and_without_kept_rows(monkeypatch):
+    """run(make_simulation, steps) -> (store with the density pass's rows kept for the
+    later passes, store with nothing kept): the same steps of two fresh simulations."""
+    import psph.simulation as sim_module
+
+    def run(make_simulation, steps):
+        stores = []
+        for rows in (sim_module.KEEP_ROWS, 0):
+            monkeypatch.setattr(sim_module, "KEEP_ROWS", rows)
+            sim = make_simulation()
+            for _ in range(steps):
+                sim.step()
+            stores.append(sim.store)
+        return stores
+
+    return run

@@ -213,22 +213,15 @@ def test_grid_sort_equals_numpy_lexsort(dim, spread):
 
 
 @pytest.mark.parametrize("kernel", ["gasper", "cubic"])
-def test_steps_with_and_without_kept_rows_are_bitwise_equal(kernel, monkeypatch):
+def test_steps_with_and_without_kept_rows_are_bitwise_equal(kernel,
+                                                            with_and_without_kept_rows):
     # given the bench lattice (3D, periodic, Monaghan AV), when it runs 3 steps with the
     # density pass's rows kept for the force pass and with nothing kept (budget 0)
-    import psph.simulation as sim_module
     from psph.bench_step import step_scene
     from psph.simulation import Simulation
 
-    def run():
-        sim = Simulation(step_scene(3, 12**3, kernel, 3.0, 60))
-        for _ in range(3):
-            sim.step()
-        return sim.store
-
-    kept = run()
-    monkeypatch.setattr(sim_module, "KEEP_ROWS", 0)
-    plain = run()
+    kept, plain = with_and_without_kept_rows(
+        lambda: Simulation(step_scene(3, 12**3, kernel, 3.0, 60)), 3)
     # then every field is the same to the last bit
     for name in ("position", "velocity", "internal_energy", "density", "acceleration"):
         assert kept[name].tobytes() == plain[name].tobytes(), name

@@ -86,26 +86,18 @@ def test_a_particle_without_viscosity_of_its_own_is_as_stiff_as_its_pairs():
     assert abs(w_rate - 5.0 / 3.0 * (rate[0] + rate[1])) < 1e-12 * w_rate
 
 
-def test_direct_viscosity_reading_the_density_pass_rows_keeps_every_bit(monkeypatch):
+def test_direct_viscosity_reading_the_density_pass_rows_keeps_every_bit(
+        with_and_without_kept_rows):
     # given the quick viscous disc (GASPHER, direct Navier-Stokes viscosity, injection,
     # accretion), when it runs 30 steps with the density pass's rows read by the force and
     # viscosity passes and with nothing kept (each pass selecting its own rows)
     import os
 
-    import psph.simulation as sim_module
     from psph.scene import load_scene
 
     scene = os.path.join(os.path.dirname(__file__), "..", "jobs", "disc_viscous.toml")
-
-    def run():
-        sim = Simulation(load_scene(scene, "quick"))
-        for _ in range(30):
-            sim.step()
-        return sim.store
-
-    kept = run()
-    monkeypatch.setattr(sim_module, "KEEP_ROWS", 0)
-    plain = run()
+    kept, plain = with_and_without_kept_rows(lambda: Simulation(load_scene(scene, "quick")),
+                                             30)
     # then the particles and every field the viscosity feeds are the same to the last bit
     assert kept.n == plain.n > 0
     for name in ("ids", "position", "velocity", "internal_energy", "acceleration", "du_dt"):
