@@ -525,6 +525,32 @@ def neighbours_within(i, radius, pos, cell_coord, cell_start, dims, runs, cand_r
                          cand_pos, rows, dist2)
 
 
+@njit(inline="always")
+def kept_or_within(t, i, radius, pos, cell_coord, cell_start, dims, runs, cand_row, cand_pos,
+                   rows, dist2, state, kept_start, kept_rows):
+    """Target t's (sorted row i's) rows within ``radius`` into ``rows[:m]``, ``dist2[:m]``:
+    the density pass's kept rows when there are any (``kept_start`` not empty; the
+    radius must then be the density pass's support), else :func:`neighbours_within`.
+    The same rows, order and r^2 bits either way.  Returns m."""
+    if kept_start.size == 0:
+        return neighbours_within(i, radius, pos, cell_coord, cell_start, dims, runs, cand_row,
+                                 cand_pos, rows, dist2, state)
+    a = kept_start[t]
+    m = kept_start[t + 1] - a
+    px = pos[i, 0]
+    py = pos[i, 1]
+    pz = pos[i, 2]
+    for k in range(m):
+        j = kept_rows[a + k]
+        rows[k] = j
+        ju = np.uint64(j)
+        dx = px - pos[ju, 0]
+        dy = py - pos[ju, 1]
+        dz = pz - pos[ju, 2]
+        dist2[k] = dx * dx + dy * dy + dz * dz
+    return m
+
+
 # -- walks whose reach varies per target (adaptive h) -----------------------------------
 #
 # With adaptive h the cells are sized by a typical support, not by the largest one, and each

@@ -57,14 +57,27 @@ def with_and_without_kept_rows(monkeypatch):
     later passes, store with nothing kept): the same steps of two fresh simulations."""
     import psph.simulation as sim_module
 
+    keep = sim_module.density_sum_keep
+    kept_any = []
+
+    def spy(*args):
+        out = keep(*args)
+        kept_any.append(len(out[2]) > 0)
+        return out
+
+    monkeypatch.setattr(sim_module, "density_sum_keep", spy)
+
     def run(make_simulation, steps):
         stores = []
         for rows in (sim_module.KEEP_ROWS, 0):
             monkeypatch.setattr(sim_module, "KEEP_ROWS", rows)
+            kept_any.clear()
             sim = make_simulation()
             for _ in range(steps):
                 sim.step()
             stores.append(sim.store)
+            # the first run did keep rows (else it would compare two plain runs)
+            assert any(kept_any) == (rows > 0)
         return stores
 
     return run

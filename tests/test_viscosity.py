@@ -102,3 +102,21 @@ def test_direct_viscosity_reading_the_density_pass_rows_keeps_every_bit(
     assert kept.n == plain.n > 0
     for name in ("ids", "position", "velocity", "internal_energy", "acceleration", "du_dt"):
         assert kept[name].tobytes() == plain[name].tobytes(), name
+
+
+def test_flebbe_viscosity_reading_the_density_pass_rows_keeps_every_bit(
+        with_and_without_kept_rows):
+    # given the quick viscous disc in the Flebbe stress form (velocity gradient and stress
+    # force passes; the quick ring's supports hold more than the kept rows' budget), when
+    # it runs 30 steps with and without the density pass's rows kept
+    import os
+
+    from psph.scene import load_scene
+
+    scene = os.path.join(os.path.dirname(__file__), "..", "jobs", "disc_viscous.toml")
+    kept, plain = with_and_without_kept_rows(
+        lambda: Simulation(load_scene(scene, "quick", ["physics.viscosity_form=flebbe"])), 30)
+    # then the gradient-fed fields are the same to the last bit
+    for name in ("position", "velocity", "internal_energy", "acceleration",
+                 "velocity_gradient", "viscous_stress"):
+        assert kept[name].tobytes() == plain[name].tobytes(), name

@@ -46,7 +46,7 @@ from numba import njit
 from psph.kernels import kernel_f_rows
 # numba inlines kernel_f_rows into these loops but keys their on-disk cache on this file
 # alone: after a change to psph/kernels.py, stale *.nbi/*.nbc here keep the old kernel
-from psph.neighbours import kept_offsets, neighbours_within, walk_buffers
+from psph.neighbours import kept_or_within, walk_buffers
 from psph.physics.density import NOTHING_KEPT
 from psph.physics.terms import Term
 
@@ -55,7 +55,7 @@ CONSTANT, SHAKURA_SUNYAEV = 0, 1
 
 @njit(cache=True, error_model="numpy")
 def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start, dims, offsets,
-                      code, dim, norm, support):
+                      code, dim, norm, support, kept_start, kept_rows):
     """G_i = (1/rho_i) sum_j m_j (v_j - v_i) (x) grad_i W_ij for the sorted rows ``targets``.
 
     ``rho_t`` is the density of each target (target order).  Returns G (n, 9)
@@ -69,6 +69,8 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
     neighbours sample the kernel (the estimate of a linear field is then exact),
     about 2 q^2 / d where they sit in its tail.
     A particle with no neighbour (rho = 0) gets G = 0, s = 1, c = 0.
+    ``kept_start``, ``kept_rows``: the density pass's rows (as in
+    :func:`direct_viscous_forces`), or empty.
     """
     n = targets.size
     out = np.zeros((n, 9))
@@ -80,8 +82,8 @@ def velocity_gradient(targets, pos, vel, mass, h, rho_t, cell_coord, cell_start,
     for t in range(n):
         i = targets[t]
         hi = h[i]
-        m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs, cand_row,
-                              cand_pos, rows, dist2, state)
+        m = kept_or_within(t, i, support * hi, pos, cell_coord, cell_start, dims, runs,
+                           cand_row, cand_pos, rows, dist2, state, kept_start, kept_rows)
         kernel_f_rows(code, dim, dist2, m, hi, norm, support, f_row)
         for c in range(9):
             g[c] = 0.0
@@ -137,8 +139,9 @@ def stress_and_heating(grad, nu, rho, out_stress, out_dudt):
 
 @njit(cache=True, error_model="numpy")
 def viscous_forces(targets, pos, mass, h, stress, cell_coord, cell_start, dims, offsets,
-                   code, dim, norm, support):
-    """a_i = sum_j m_j (S_i + S_j) . grad_i W_ij with S = sigma / rho^2 (packed 6)."""
+                   code, dim, norm, support, kept_start, kept_rows):
+    """a_i = sum_j m_j (S_i + S_j) . grad_i W_ij with S = sigma / rho^2 (packed 6);
+    ``kept_start``, ``kept_rows`` as in :func:`direct_viscous_forces`."""
     n = targets.size
     acc = np.zeros((n, 3))
     runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
@@ -146,8 +149,8 @@ def viscous_forces(targets, pos, mass, h, stress, cell_coord, cell_start, dims, 
     for t in range(n):
         i = targets[t]
         hi = h[i]
-        m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs, cand_row,
-                              cand_pos, rows, dist2, state)
+        m = kept_or_within(t, i, support * hi, pos, cell_coord, cell_start, dims, runs,
+                           cand_row, cand_pos, rows, dist2, state, kept_start, kept_rows)
         kernel_f_rows(code, dim, dist2, m, hi, norm, support, f_row)
         ax = 0.0
         ay = 0.0
@@ -211,26 +214,15 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
     acc = np.zeros((n, 3))
     dudt = np.zeros(n)
     rate = np.zeros(n)
-    reuse = kept_start.size > 0
     runs, cand_row, cand_pos, rows, dist2, state = walk_buffers(pos.shape[0], offsets)
-    d0_row = np.empty(pos.shape[0])
-    d1_row = np.empty(pos.shape[0])
-    d2_row = np.empty(pos.shape[0])
     f_row = np.empty(pos.shape[0])
     for t in range(n):
         i = targets[t]
         if not rho[i] > 0.0:
             continue
         hi = h[i]
-        if reuse:
-            a = kept_start[t]
-            m = kept_start[t + 1] - a
-            kept_offsets(pos[i, 0], pos[i, 1], pos[i, 2], pos, kept_rows, a, m, d0_row,
-                         d1_row, d2_row, dist2)
-        else:
-            a = 0
-            m = neighbours_within(i, support * hi, pos, cell_coord, cell_start, dims, runs,
-                                  cand_row, cand_pos, rows, dist2, state)
+        m = kept_or_within(t, i, support * hi, pos, cell_coord, cell_start, dims, runs,
+                           cand_row, cand_pos, rows, dist2, state, kept_start, kept_rows)
         kernel_f_rows(code, dim, dist2, m, hi, norm, support, f_row)
         eta_i = rho[i] * nu[i]
         ax = 0.0
@@ -239,7 +231,7 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
         du = 0.0
         sf = 0.0
         for k in range(m):
-            j = kept_rows[a + k] if reuse else rows[k]
+            j = rows[k]
             r2 = dist2[k]
             if j == i or r2 == 0.0:
                 continue
@@ -263,6 +255,12 @@ def direct_viscous_forces(targets, pos, vel, mass, h, rho, nu, cell_coord, cell_
         dudt[t] = du
         rate[t] = sf
     return acc, dudt, rate
+
+
+def _kept(ctx, kernel):
+    """The density pass's rows for a pass walking ``kernel``'s support: they serve when
+    it is the main kernel (the density pass's support and h), else none."""
+    return (ctx.kept_start, ctx.kept_rows) if kernel is ctx.kernel else NOTHING_KEPT
 
 
 def shakura_sunyaev_nu(alpha, sound_speed, pos, m1):
@@ -335,7 +333,8 @@ class PhysicalViscosity(Term):
         grad, stiff, moment = velocity_gradient(ctx.targets, ctx.pos, vel_sorted, ctx.mass,
                                                 ctx.h, store["density"][ctx.perm],
                                                 ctx.cell_coord, ctx.cell_start, ctx.dims,
-                                                ctx.offsets, k.code, k.dim, k.norm, k.support)
+                                                ctx.offsets, k.code, k.dim, k.norm, k.support,
+                                                *_kept(ctx, k))
         store["velocity_gradient"][ctx.perm] = grad
         if self.consistency > 0:
             # no stress where the neighbours do not sample the kernel: there the
@@ -357,18 +356,16 @@ class PhysicalViscosity(Term):
             a = viscous_forces(ctx.targets, ctx.pos, ctx.mass, ctx.h,
                                np.ascontiguousarray(stress[ctx.order]), ctx.cell_coord,
                                ctx.cell_start, ctx.dims, ctx.offsets, k.code, k.dim, k.norm,
-                               k.support)
+                               k.support, *_kept(ctx, k))
             acc[ctx.perm] += a
             return
         rho = np.concatenate((store["density"], ghosts["density"]))[ctx.order]
         nu = np.concatenate((store["kinematic_viscosity"],
                              ghosts["kinematic_viscosity"]))[ctx.order]
-        # the density pass's rows serve when this pass walks the same kernel's support
-        kept = (ctx.kept_start, ctx.kept_rows) if k is ctx.kernel else NOTHING_KEPT
         a, heat, rate = direct_viscous_forces(
             ctx.targets, ctx.pos, ctx.vel, ctx.mass, ctx.h, rho, nu, ctx.cell_coord,
             ctx.cell_start, ctx.dims, ctx.offsets, k.code, k.dim, k.norm, k.support,
-            5.0 / 3.0, (k.dim + 2) / 3.0, *kept)
+            5.0 / 3.0, (k.dim + 2) / 3.0, *_kept(ctx, k))
         acc[ctx.perm] += a
         du_dt[ctx.perm] += heat
         busy = np.zeros(store.n)
