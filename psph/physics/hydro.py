@@ -27,7 +27,7 @@ from numba import njit
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
                           kernel_f, kernel_f_rows)
 from psph.neighbours import (PRUNE_MIN_TARGETS, cell_candidates, cell_targets, kept_offsets,
-                             offset_runs, prune_candidates, select_within_at)
+                             offset_runs, prune_candidates, row_offsets, select_within_at)
 
 NO_VISCOSITY, MONAGHAN, PRESSURE_MULTIPLIED = 0, 1, 2
 
@@ -175,7 +175,6 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
     scratch = np.empty(0 if reuse else npart, dtype=np.int32)
     rows = kept_rows if reuse else scratch
     dist2 = np.empty(npart)
-    sel2 = np.empty(0 if reuse else npart)
     dx_row = np.empty(npart)
     dy_row = np.empty(npart)
     dz_row = np.empty(npart)
@@ -208,9 +207,12 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
                 if group_end - t >= PRUNE_MIN_TARGETS:
                     nc = prune_candidates(nc, cand_row, cand_pos, box, cut2max)
             a = 0
-            m = select_within_at(px, py, pz, cut2, nc, cand_row, cand_pos, rows, 0, sel2)
-        # the offsets and r^2 of the rows, each j's position read once
-        kept_offsets(px, py, pz, pos, rows, a, m, dx_row, dy_row, dz_row, dist2)
+            m = select_within_at(px, py, pz, cut2, nc, cand_row, cand_pos, rows, 0, dist2)
+        # the offsets (and, for kept rows, r^2) of the rows: each j's position read once
+        if reuse:
+            kept_offsets(px, py, pz, pos, rows, a, m, dx_row, dy_row, dz_row, dist2)
+        else:
+            row_offsets(px, py, pz, pos, rows, a, m, dx_row, dy_row, dz_row)
         # (dW/dr)/r of every selected row first, in a loop without calls or
         # branches that the compiler vectorises (exp is psph.vexp's); the pair
         # loop below then reads it, with the same bits as computing it there
