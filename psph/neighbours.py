@@ -494,6 +494,13 @@ def kept_offsets(px, py, pz, pos, kept_rows, a, m, dx, dy, dz, dist2):
     ``dist2[:m]``, with :func:`select_within`'s expression (the same bits as when they
     were selected)."""
     row_offsets(px, py, pz, pos, kept_rows, a, m, dx, dy, dz)
+    square_offsets(m, dx, dy, dz, dist2)
+
+
+@njit(inline="always")
+def square_offsets(m, dx, dy, dz, dist2):
+    """dist2[:m] = r^2 of the offsets ``dx[:m]``, ``dy``, ``dz`` with
+    :func:`select_within`'s expression (the same bits as when they were selected)."""
     for k in range(m):
         dist2[k] = dx[k] * dx[k] + dy[k] * dy[k] + dz[k] * dz[k]
 

@@ -26,8 +26,8 @@ from numba import njit
 
 from psph.kernels import (CUBIC, GASPHER, GAUSSIAN, QUINTIC, WENDLAND_C2, WENDLAND_C4,
                           kernel_f, kernel_f_rows)
-from psph.neighbours import (PRUNE_MIN_TARGETS, cell_candidates, cell_targets, kept_offsets,
-                             offset_runs, prune_candidates, row_offsets, select_within_at)
+from psph.neighbours import (PRUNE_MIN_TARGETS, cell_candidates, cell_targets, offset_runs,
+                             prune_candidates, select_within_at, square_offsets)
 
 NO_VISCOSITY, MONAGHAN, PRESSURE_MULTIPLIED = 0, 1, 2
 
@@ -67,6 +67,64 @@ def _pair_terms(av, alpha, beta, xi2, hi, pi_r, pj_r, ci, cj, rhoi, rhoj, vdotx,
                     / (0.5 * (rhoi + rhoj)))
         visc = visc_any if approaching else 0.0
     return pi_r + pj_r + visc, pi_r + 0.5 * visc, abs(mu)
+
+
+@njit(cache=True, inline="always")
+def _longest_run(start):
+    """The longest of the runs start[t]:start[t + 1] (0 when there are none)."""
+    longest = 0
+    for t in range(start.size - 1):
+        longest = max(longest, start[t + 1] - start[t])
+    return longest
+
+
+@njit(inline="always")
+def _pair_scratch(cap):
+    """The force loop's per-pair rows, ``cap`` long: x_i - x_j (3), r^2, (dW/dr)/r,
+    the neighbour's v (3), p/rho^2, c, rho and m, and the pair's terms (5)."""
+    return (np.empty(cap), np.empty(cap), np.empty(cap), np.empty(cap), np.empty(cap),
+            np.empty(cap), np.empty(cap), np.empty(cap), np.empty(cap), np.empty(cap),
+            np.empty(cap), np.empty(cap), np.empty(cap), np.empty(cap), np.empty(cap),
+            np.empty(cap), np.empty(cap))
+
+
+@njit(inline="always")
+def _gather_rows(px, py, pz, pos, vel, p_over_rho2, cs, rho, mass, rows, a, m, dx, dy, dz,
+                 vxj, vyj, vzj, prj, csj, rhoj, mj):
+    """x_i - x_j (the differences :func:`psph.neighbours.select_within` squares) and
+    the fields of the rows j = ``rows[a:a + m]``, read once each into contiguous
+    rows for the pair loop."""
+    for k in range(m):
+        j = np.uint64(rows[a + k])         # unsigned: no negative-index fix-up per access
+        dx[k] = px - pos[j, 0]
+        dy[k] = py - pos[j, 1]
+        dz[k] = pz - pos[j, 2]
+        vxj[k] = vel[j, 0]
+        vyj[k] = vel[j, 1]
+        vzj[k] = vel[j, 2]
+        prj[k] = p_over_rho2[j]
+        csj[k] = cs[j]
+        rhoj[k] = rho[j]
+        mj[k] = mass[j]
+
+
+@njit(inline="always")
+def _pair_rows(m, av, alpha, beta, xi2, hi, pi_r, vx, vy, vz, ci, rhoi, dx, dy, dz, dist2,
+               f_row, vxj, vyj, vzj, prj, csj, rhoj, mj, tx, ty, tz, tu, tmu):
+    """Each pair's terms: m_j F_ij (x_i - x_j) (F the momentum factor times
+    (dW/dr)/r; subtracted), m_j E_ij (dW/dr)/r v_ij.x_ij (added to du/dt) and
+    |mu_ij|, with the operations of one scalar pair loop."""
+    for k in range(m):
+        f = f_row[k]
+        vdotx = (vx - vxj[k]) * dx[k] + (vy - vyj[k]) * dy[k] + (vz - vzj[k]) * dz[k]
+        fmom, fen, mu = _pair_terms(av, alpha, beta, xi2, hi, pi_r, prj[k], ci, csj[k], rhoi,
+                                    rhoj[k], vdotx, dist2[k])
+        s = mj[k] * fmom * f
+        tx[k] = s * dx[k]
+        ty[k] = s * dy[k]
+        tz[k] = s * dz[k]
+        tu[k] = mj[k] * fen * f * vdotx
+        tmu[k] = mu
 
 
 @njit(cache=True, error_model="numpy")
@@ -174,11 +232,11 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
     cand_pos = np.empty((3, 0 if reuse else npart))
     scratch = np.empty(0 if reuse else npart, dtype=np.int32)
     rows = kept_rows if reuse else scratch
-    dist2 = np.empty(npart)
-    dx_row = np.empty(npart)
-    dy_row = np.empty(npart)
-    dz_row = np.empty(npart)
-    f_row = np.empty(npart)
+    # per-pair rows as long as the longest row list (the kept rows') or candidate
+    # list (grown when a cell's is longer)
+    cap = _longest_run(kept_start) if reuse else 0
+    (dx, dy, dz, dist2, f_row, vxj, vyj, vzj, prj, csj, rhoj, mj,
+     tx, ty, tz, tu, tmu) = _pair_scratch(cap)
     box = np.empty(6)
     nc = 0
     group_end = 0
@@ -187,15 +245,9 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
         hi = h[i]
         cut2 = (support * hi) * (support * hi)
         xi2 = (xi * hi) * (xi * hi)
-        pi_r = p_over_rho2[i]
         px = pos[i, 0]
         py = pos[i, 1]
         pz = pos[i, 2]
-        vx = vel[i, 0]
-        vy = vel[i, 1]
-        vz = vel[i, 2]
-        ci = cs[i]
-        rhoi = rho[i]
         if reuse:
             a = kept_start[t]
             m = kept_start[t + 1] - a
@@ -206,44 +258,38 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
                                      pos, cell_start, dims, runs, cand_row, cand_pos)
                 if group_end - t >= PRUNE_MIN_TARGETS:
                     nc = prune_candidates(nc, cand_row, cand_pos, box, cut2max)
+                if nc > cap:
+                    cap = 2 * nc
+                    (dx, dy, dz, dist2, f_row, vxj, vyj, vzj, prj, csj, rhoj, mj,
+                     tx, ty, tz, tu, tmu) = _pair_scratch(cap)
             a = 0
             m = select_within_at(px, py, pz, cut2, nc, cand_row, cand_pos, rows, 0, dist2)
-        # the offsets (and, for kept rows, r^2) of the rows: each j's position read once
+        # each j read once into contiguous rows; then (dW/dr)/r and every pair's
+        # terms in loops without calls or branches that the compiler vectorises
+        # (exp is psph.vexp's); then the sums in row order.  The same operations
+        # on the same operands as one scalar loop over the pairs: the same bits.
+        _gather_rows(px, py, pz, pos, vel, p_over_rho2, cs, rho, mass, rows, a, m, dx, dy, dz,
+                     vxj, vyj, vzj, prj, csj, rhoj, mj)
         if reuse:
-            kept_offsets(px, py, pz, pos, rows, a, m, dx_row, dy_row, dz_row, dist2)
-        else:
-            row_offsets(px, py, pz, pos, rows, a, m, dx_row, dy_row, dz_row)
-        # (dW/dr)/r of every selected row first, in a loop without calls or
-        # branches that the compiler vectorises (exp is psph.vexp's); the pair
-        # loop below then reads it, with the same bits as computing it there
+            square_offsets(m, dx, dy, dz, dist2)
         kernel_f_rows(code, dim, dist2, m, hi, norm, support, f_row)
+        _pair_rows(m, av, alpha, beta, xi2, hi, p_over_rho2[i], vel[i, 0], vel[i, 1],
+                   vel[i, 2], cs[i], rho[i], dx, dy, dz, dist2, f_row, vxj, vyj, vzj, prj,
+                   csj, rhoj, mj, tx, ty, tz, tu, tmu)
         ax = 0.0
         ay = 0.0
         az = 0.0
         du = 0.0
         mumax = 0.0
         for k in range(m):
-            r2 = dist2[k]
-            if r2 == 0.0:
-                continue
-            j = np.uint64(rows[a + k])     # unsigned: no negative-index fix-up per array
-            dx = dx_row[k]
-            dy = dy_row[k]
-            dz = dz_row[k]
-            f = f_row[k]
-            dvx = vx - vel[j, 0]
-            dvy = vy - vel[j, 1]
-            dvz = vz - vel[j, 2]
-            vdotx = dvx * dx + dvy * dy + dvz * dz
-            fmom, fen, mu = _pair_terms(av, alpha, beta, xi2, hi, pi_r, p_over_rho2[j], ci,
-                                        cs[j], rhoi, rho[j], vdotx, r2)
-            s = mass[j] * fmom * f
-            ax -= s * dx
-            ay -= s * dy
-            az -= s * dz
-            du += mass[j] * fen * f * vdotx
-            if mu > mumax:
-                mumax = mu
+            if dist2[k] == 0.0:
+                continue                   # itself, or a coincident row
+            ax -= tx[k]
+            ay -= ty[k]
+            az -= tz[k]
+            du += tu[k]
+            if tmu[k] > mumax:
+                mumax = tmu[k]
         acc[t, 0] = ax
         acc[t, 1] = ay
         acc[t, 2] = az
