@@ -31,7 +31,7 @@ from numba import njit
 
 from psph.kernels import CUBIC, GASPHER, kernel_f_rows, kernel_w, kernel_w_rows
 from psph.neighbours import cell_candidates, offset_runs, push_candidate, select_within
-from psph.physics.hydro import _pair_terms, signal_speed
+from psph.physics.hydro import _gather_rows, _pair_scratch, _pair_terms, signal_speed
 
 
 def half_offsets(offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -197,7 +197,9 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
     hh = h[targets[0]]
     cut2 = (support * hh) * (support * hh)
     xi2 = (xi * hh) * (xi * hh)
-    f_row = np.empty(npart)
+    (dx, dy, dz, _, f_row, vxj, vyj, vzj, prj, csj, rhoj, mj,
+     gx, gy, gz, ei, ej) = _pair_scratch(npart)
+    mu_row = np.empty(npart)
     for t in range(n):
         i = targets[t]
         nc = _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slot,
@@ -206,13 +208,30 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
         py = pos[i, 1]
         pz = pos[i, 2]
         m = select_within(px, py, pz, cut2, nc, cand_row, cand_pos, rows, dist2)
+        # as the bitwise loop: the rows' fields gathered, every pair's terms in a
+        # vectorised loop, then the sums (here: to i and, scattered, to j)
+        _gather_rows(px, py, pz, pos, vel, p_over_rho2, cs, rho, mass, rows, 0, m, dx, dy, dz,
+                     vxj, vyj, vzj, prj, csj, rhoj, mj)
         kernel_f_rows(code, dim, dist2, m, hh, norm, support, f_row)
+        pi_r = p_over_rho2[i]
         vx = vel[i, 0]
         vy = vel[i, 1]
         vz = vel[i, 2]
-        pi_r = p_over_rho2[i]
         ci = cs[i]
         rhoi = rho[i]
+        for k in range(m):
+            f = f_row[k]
+            vdotx = (vx - vxj[k]) * dx[k] + (vy - vyj[k]) * dy[k] + (vz - vzj[k]) * dz[k]
+            fmom, fen, mu = _pair_terms(av, alpha, beta, xi2, hh, pi_r, prj[k], ci, csj[k],
+                                        rhoi, rhoj[k], vdotx, dist2[k])
+            g = fmom * f
+            gx[k] = g * dx[k]
+            gy[k] = g * dy[k]
+            gz[k] = g * dz[k]
+            ei[k] = fen * f * vdotx
+            # j's energy factor: p_j / rho_j^2 + Pi_ij / 2 = fmom - fen
+            ej[k] = (fmom - fen) * f * vdotx
+            mu_row[k] = mu
         mi = mass[i]
         ax = 0.0
         ay = 0.0
@@ -220,32 +239,21 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
         du = 0.0
         mu_i = 0.0
         for k in range(m):
-            r2 = dist2[k]
-            if r2 == 0.0:
+            if dist2[k] == 0.0:
                 continue
-            j = rows[k]
-            dx = px - pos[j, 0]
-            dy = py - pos[j, 1]
-            dz = pz - pos[j, 2]
-            f = f_row[k]
-            vdotx = (vx - vel[j, 0]) * dx + (vy - vel[j, 1]) * dy + (vz - vel[j, 2]) * dz
-            fmom, fen, mu = _pair_terms(av, alpha, beta, xi2, hh, pi_r, p_over_rho2[j], ci,
-                                        cs[j], rhoi, rho[j], vdotx, r2)
-            g = fmom * f
-            mj = mass[j]
-            ax -= mj * g * dx
-            ay -= mj * g * dy
-            az -= mj * g * dz
-            du += mj * fen * f * vdotx
+            ax -= mj[k] * gx[k]
+            ay -= mj[k] * gy[k]
+            az -= mj[k] * gz[k]
+            du += mj[k] * ei[k]
+            mu = mu_row[k]
             if mu > mu_i:
                 mu_i = mu
-            tj = slot[j]
+            tj = slot[rows[k]]
             if tj >= 0:
-                acc[tj, 0] += mi * g * dx
-                acc[tj, 1] += mi * g * dy
-                acc[tj, 2] += mi * g * dz
-                # j's energy factor: p_j / rho_j^2 + Pi_ij / 2 = fmom - fen
-                dudt[tj] += mi * (fmom - fen) * f * vdotx
+                acc[tj, 0] += mi * gx[k]
+                acc[tj, 1] += mi * gy[k]
+                acc[tj, 2] += mi * gz[k]
+                dudt[tj] += mi * ej[k]
                 if mu > mumax[tj]:
                     mumax[tj] = mu
         acc[t, 0] += ax
