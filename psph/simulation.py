@@ -400,10 +400,11 @@ class Simulation:
                                        k.norm, k.support, k.self_term)
         elif ph.fast:
             fast = self._fast_pairs(targets, srt, grid)
-            rho, nngb = density_pairs_once(targets, fast[0], srt["position"], srt["mass"],
-                                           srt["smoothing_length"], grid.cell_coord,
-                                           grid.cell_start, grid.dims, *fast[1], k.code,
-                                           k.dim, k.norm, k.support, k.self_term)
+            # (each target's half of its pairs kept for the force pass, as below)
+            rho, nngb, kept_start, kept_rows = density_pairs_once(
+                targets, fast[0], srt["position"], srt["mass"], srt["smoothing_length"],
+                grid.cell_coord, grid.cell_start, grid.dims, *fast[1], k.code, k.dim, k.norm,
+                k.support, k.self_term, self._kept_buffer(len(targets)))
         elif not ph.adaptive:
             # the selected rows are kept for the force pass (same targets, cutoff and
             # positions) within a memory budget: it then skips its own selection
@@ -429,7 +430,9 @@ class Simulation:
             rho = self._shepard_density(rho, targets, perm, srt, grid)
         s["density"][perm] = rho
         s["neighbours"][perm] = nngb
-        ctx.kept_start, ctx.kept_rows = kept_start, kept_rows
+        if not ph.fast:
+            # (the fast mode keeps half of each target's pairs: not the other passes' rows)
+            ctx.kept_start, ctx.kept_rows = kept_start, kept_rows
         self._check_isolated()
         pressure_and_sound_speed(ph.eos, ph.gamma, ph.sound_speed, s["density"], u,
                                  s["pressure"], s["sound_speed"])
@@ -482,7 +485,7 @@ class Simulation:
                 targets, fast[0], srt["position"], srt["velocity"], srt["mass"],
                 srt["smoothing_length"], rho_s, p_s, c_s, grid.cell_coord, grid.cell_start,
                 grid.dims, *fast[1], k.code, k.dim, k.norm, k.support, ph.av, ph.alpha,
-                ph.beta, ph.xi)
+                ph.beta, ph.xi, kept_start, kept_rows)
         else:
             acc_t, dudt_t, vsig = hydro_forces_kept(
                 targets, srt["position"], srt["velocity"], srt["mass"], srt["smoothing_length"],

@@ -23,6 +23,10 @@ Only for constant h (the pair's support must be one), the constant-alpha
 viscosity, no neighbour cap and one global time step: the scene refuses the
 other combinations.  Every pair is visited once with the same r^2 test as
 the gather loops (``not r^2 >= (support h)^2``): the pair sets are the same.
+As in the bitwise mode, the density pass keeps the rows it visits (each
+target's half of its pairs) within the same memory budget, and the force pass
+reads them instead of selecting again; its pair loop gathers the neighbours'
+fields and computes the pair terms in a vectorised loop before the sums.
 """
 from __future__ import annotations
 
@@ -30,7 +34,8 @@ import numpy as np
 from numba import njit
 
 from psph.kernels import CUBIC, GASPHER, kernel_f_rows, kernel_w, kernel_w_rows
-from psph.neighbours import cell_candidates, offset_runs, push_candidate, select_within
+from psph.neighbours import (cell_candidates, offset_runs, push_candidate, select_within_at,
+                             square_offsets)
 from psph.physics.hydro import _gather_rows, _pair_scratch, _pair_terms, signal_speed
 
 
@@ -108,39 +113,57 @@ def _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slo
 
 @njit(cache=True, fastmath=True, error_model="numpy")
 def density_pairs_once(targets, slot, pos, mass, h, cell_coord, cell_start, dims, later, rest,
-                       code, dim, norm, support, self_term):
-    """rho_i = sum_j m_j W_ij for the rows ``targets``, each pair once (see the module)."""
+                       code, dim, norm, support, self_term, kept):
+    """rho_i = sum_j m_j W_ij for the rows ``targets``, each pair once (see the module).
+
+    Returns (rho, nngb, kept_start, kept_rows): as
+    :func:`psph.physics.density.density_sum_keep`, target t's half of its pairs
+    (the rows it visits) is ``kept_rows[kept_start[t]:kept_start[t + 1]]`` for
+    :func:`hydro_pairs_once`, when the int32 buffer ``kept`` holds them all
+    (else ``kept_start`` is empty).
+    """
     if code == GASPHER and dim == 3:
         return _density_once(GASPHER, 3, targets, slot, pos, mass, h, cell_coord, cell_start,
-                             dims, later, rest, norm, support, self_term)
+                             dims, later, rest, norm, support, self_term, kept)
     if code == CUBIC and dim == 3:
         return _density_once(CUBIC, 3, targets, slot, pos, mass, h, cell_coord, cell_start,
-                             dims, later, rest, norm, support, self_term)
+                             dims, later, rest, norm, support, self_term, kept)
     return _density_once(code, dim, targets, slot, pos, mass, h, cell_coord, cell_start, dims,
-                         later, rest, norm, support, self_term)
+                         later, rest, norm, support, self_term, kept)
 
 
 @njit(inline="always", fastmath=True, error_model="numpy")
 def _density_once(code, dim, targets, slot, pos, mass, h, cell_coord, cell_start, dims, later,
-                  rest, norm, support, self_term):
+                  rest, norm, support, self_term, kept):
     n = targets.size
     rho = np.zeros(n)
     nngb = np.zeros(n, dtype=np.int64)
+    keeping = kept.size > 0 and n > 0
+    kept_start = np.zeros(n + 1 if keeping else 0, dtype=np.int64)
+    at = 0
     if n == 0:
-        return rho, nngb
+        return rho, nngb, kept_start, kept[:0]
     singular = code == GASPHER and dim > 1
-    later_runs, rest_runs, cand_row, cand_pos, rows, dist2, state = _once_buffers(
+    later_runs, rest_runs, cand_row, cand_pos, _, dist2, state = _once_buffers(
         pos.shape[0], later, rest)
     hh = h[targets[0]]
     cut2 = (support * hh) * (support * hh)
     w0 = kernel_w(code, dim, 0.0, hh, norm, support) if self_term else 0.0
     w_row = np.empty(pos.shape[0])
+    scratch = np.empty(pos.shape[0], dtype=np.int32)
     for t in range(n):
         i = targets[t]
         nc = _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slot,
                          cand_row, cand_pos, state)
-        m = select_within(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos, rows,
-                          dist2)
+        if keeping and at + nc > kept.size:
+            keeping = False            # over the budget: the force pass selects again
+        rows = kept if keeping else scratch
+        a = at if keeping else 0
+        m = select_within_at(pos[i, 0], pos[i, 1], pos[i, 2], cut2, nc, cand_row, cand_pos,
+                             rows, a, dist2)
+        if keeping:
+            at += m
+            kept_start[t + 1] = at
         kernel_w_rows(code, dim, dist2, m, hh, norm, support, w_row)
         acc = mass[i] * w0
         cnt = 0
@@ -149,7 +172,7 @@ def _density_once(code, dim, targets, slot, pos, mass, h, cell_coord, cell_start
             r2 = dist2[k]
             if r2 == 0.0 and singular:
                 continue
-            j = rows[k]
+            j = rows[a + k]
             w = w_row[k]
             acc += mass[j] * w
             cnt += 1
@@ -159,28 +182,37 @@ def _density_once(code, dim, targets, slot, pos, mass, h, cell_coord, cell_start
                 nngb[tj] += 1
         rho[t] += acc
         nngb[t] += cnt
-    return rho, nngb
+    if not keeping:
+        return rho, nngb, kept_start[:0], kept[:0]
+    return rho, nngb, kept_start, kept[:at]
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
 def hydro_pairs_once(targets, slot, pos, vel, mass, h, rho, pres, cs, cell_coord, cell_start,
-                     dims, later, rest, code, dim, norm, support, av, alpha, beta, xi):
-    """Accelerations, du/dt and signal speeds of ``targets``, each pair once (see the module)."""
+                     dims, later, rest, code, dim, norm, support, av, alpha, beta, xi,
+                     kept_start, kept_rows):
+    """Accelerations, du/dt and signal speeds of ``targets``, each pair once (see the module).
+
+    ``kept_start``, ``kept_rows``: the rows :func:`density_pairs_once` visited for
+    the same targets and positions, read instead of selecting them again; empty:
+    select them."""
     if code == GASPHER and dim == 3:
         return _hydro_once(GASPHER, 3, targets, slot, pos, vel, mass, h, rho, pres, cs,
                            cell_coord, cell_start, dims, later, rest, norm, support, av, alpha,
-                           beta, xi)
+                           beta, xi, kept_start, kept_rows)
     if code == CUBIC and dim == 3:
         return _hydro_once(CUBIC, 3, targets, slot, pos, vel, mass, h, rho, pres, cs,
                            cell_coord, cell_start, dims, later, rest, norm, support, av, alpha,
-                           beta, xi)
+                           beta, xi, kept_start, kept_rows)
     return _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                       cell_start, dims, later, rest, norm, support, av, alpha, beta, xi)
+                       cell_start, dims, later, rest, norm, support, av, alpha, beta, xi,
+                       kept_start, kept_rows)
 
 
 @njit(inline="always", fastmath=True, error_model="numpy")
 def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell_coord,
-                cell_start, dims, later, rest, norm, support, av, alpha, beta, xi):
+                cell_start, dims, later, rest, norm, support, av, alpha, beta, xi, kept_start,
+                kept_rows):
     n = targets.size
     acc = np.zeros((n, 3))
     dudt = np.zeros(n)
@@ -192,7 +224,7 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
     p_over_rho2 = np.empty(npart)
     for j in range(npart):
         p_over_rho2[j] = pres[j] / (rho[j] * rho[j])
-    later_runs, rest_runs, cand_row, cand_pos, rows, dist2, state = _once_buffers(
+    later_runs, rest_runs, cand_row, cand_pos, _, dist2, state = _once_buffers(
         npart, later, rest)
     hh = h[targets[0]]
     cut2 = (support * hh) * (support * hh)
@@ -200,18 +232,28 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
     (dx, dy, dz, _, f_row, vxj, vyj, vzj, prj, csj, rhoj, mj,
      gx, gy, gz, ei, ej) = _pair_scratch(npart)
     mu_row = np.empty(npart)
+    reuse = kept_start.size > 0
+    rows = kept_rows if reuse else np.empty(npart, dtype=np.int32)
     for t in range(n):
         i = targets[t]
-        nc = _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slot,
-                         cand_row, cand_pos, state)
         px = pos[i, 0]
         py = pos[i, 1]
         pz = pos[i, 2]
-        m = select_within(px, py, pz, cut2, nc, cand_row, cand_pos, rows, dist2)
-        # as the bitwise loop: the rows' fields gathered, every pair's terms in a
-        # vectorised loop, then the sums (here: to i and, scattered, to j)
-        _gather_rows(px, py, pz, pos, vel, p_over_rho2, cs, rho, mass, rows, 0, m, dx, dy, dz,
-                     vxj, vyj, vzj, prj, csj, rhoj, mj)
+        if reuse:
+            a = kept_start[t]
+            m = kept_start[t + 1] - a
+            _gather_rows(px, py, pz, pos, vel, p_over_rho2, cs, rho, mass, rows, a, m, dx, dy,
+                         dz, vxj, vyj, vzj, prj, csj, rhoj, mj)
+            square_offsets(m, dx, dy, dz, dist2)
+        else:
+            nc = _candidates(i, cell_coord, pos, cell_start, dims, later_runs, rest_runs, slot,
+                             cand_row, cand_pos, state)
+            a = 0
+            m = select_within_at(px, py, pz, cut2, nc, cand_row, cand_pos, rows, 0, dist2)
+            # as the bitwise loop: the rows' fields gathered, every pair's terms in a
+            # vectorised loop, then the sums (here: to i and, scattered, to j)
+            _gather_rows(px, py, pz, pos, vel, p_over_rho2, cs, rho, mass, rows, 0, m, dx, dy,
+                         dz, vxj, vyj, vzj, prj, csj, rhoj, mj)
         kernel_f_rows(code, dim, dist2, m, hh, norm, support, f_row)
         pi_r = p_over_rho2[i]
         vx = vel[i, 0]
@@ -248,7 +290,7 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
             mu = mu_row[k]
             if mu > mu_i:
                 mu_i = mu
-            tj = slot[rows[k]]
+            tj = slot[rows[a + k]]
             if tj >= 0:
                 acc[tj, 0] += mi * gx[k]
                 acc[tj, 1] += mi * gy[k]
