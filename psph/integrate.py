@@ -72,6 +72,30 @@ def _kick_rows_rotating(v, a, omega, tau):
     return out
 
 
+@njit(cache=True, fastmath=False)
+def courant_force_energy_dt(dt, h, vs, acc, fixed, u, du_dt, courant, force, energy):
+    """min(dt, C_cour h / v_sig, C_force sqrt(h / |a|) of the particles that move,
+    C_u u / |du/dt| of those with u > 0 and du/dt != 0 when C_u > 0), in one pass.
+
+    The criteria of particles with v_sig = 0 or a = 0 are infinite (left out).
+    Each value is the expression of the array form it replaces (|a| =
+    sqrt(a_x^2 + a_y^2 + a_z^2) summed in that order), and a minimum does not
+    depend on its order: the same dt to the bit.
+    """
+    for i in range(h.size):
+        if vs[i] > 0.0:
+            dt = min(dt, courant * h[i] / vs[i])
+        if not fixed[i]:
+            amag = np.sqrt(acc[i, 0] * acc[i, 0] + acc[i, 1] * acc[i, 1] + acc[i, 2] * acc[i, 2])
+            if amag > 0.0:
+                dt = min(dt, force * np.sqrt(h[i] / amag))
+        if energy > 0.0:
+            rate = abs(du_dt[i])
+            if rate > 0.0 and u[i] > 0.0:
+                dt = min(dt, energy * u[i] / rate)
+    return dt
+
+
 def _kick(sim, dt_half):
     s = sim.store
     move = ~s["fixed"]

@@ -609,7 +609,7 @@ class Simulation:
 
     def _neighbour_set(self, owned):
         """Ghost exchange 1 and the cell grid at ``self.cutoff``: (ghosts, grid, srt, where,
-        perm), ``srt`` the owned-then-ghost fields in the grid's order, ``where`` the sorted
+        perm), ``srt`` the owned-then-ghost fields (ids aside) in the grid's order, ``where`` the sorted
         rows of the owned particles and ``perm`` the owned rows in sorted order."""
         s = self.store
         try:
@@ -635,7 +635,9 @@ class Simulation:
             raise SimulationError(
                 f"kernel.h = {self.scene.kernel.h:g} is far below the mean particle spacing "
                 f"{spacing:.3g}: {exc}; set kernel.h to 1-2 particle spacings") from None
-        srt = {key: take_sorted(owned[key], ghosts[key], grid.order) for key in owned}
+        # (the ids only order the grid: no sorted copy of them)
+        srt = {key: take_sorted(owned[key], ghosts[key], grid.order) for key in owned
+               if key != "ids"}
         inv = np.empty_like(grid.order)
         inv[grid.order] = np.arange(grid.order.size)
         where = inv[: s.n]
@@ -785,20 +787,10 @@ class Simulation:
         ph = self.physics
         dt = ph.dt_max
         if s.n:
-            h = s["smoothing_length"]
-            move = ~s["fixed"]
-            vs = s["signal_speed"]
-            with np.errstate(divide="ignore"):
-                dt = min(dt, float(np.min(ph.courant * h / vs)) if (vs > 0).any() else dt)
-                amag = np.sqrt(np.sum(s["acceleration"] ** 2, axis=1))[move]
-                if amag.size and amag.max() > 0:
-                    dt = min(dt, float(np.min(ph.force * np.sqrt(h[move] / amag))))
-                if ph.energy > 0:
-                    rate = np.abs(s["du_dt"])
-                    hot = (rate > 0) & (s["internal_energy"] > 0)
-                    if hot.any():
-                        dt = min(dt, float(np.min(ph.energy * s["internal_energy"][hot]
-                                                  / rate[hot])))
+            dt = float(integrate.courant_force_energy_dt(
+                float(dt), s["smoothing_length"], s["signal_speed"], s["acceleration"],
+                s["fixed"], s["internal_energy"], s["du_dt"], ph.courant, ph.force,
+                ph.energy))
             for t in self._pass["timestep"][1:]:
                 dt = min(dt, t.timestep(s))
         dt = self.domain.min(dt)

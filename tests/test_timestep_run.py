@@ -66,3 +66,37 @@ def test_pressure_of_each_equation_of_state_in_a_run(tmp_path, eos, pressure_ove
     assert np.allclose(last["density"], 0.99984163, rtol=1e-7)
     # and u does not change: no pair approaches, no pdV work in a uniform gas
     assert np.allclose(last["internal_energy"], 1.0, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("energy", [0.0, 0.3])
+def test_the_one_pass_step_limit_is_the_array_expressions_to_the_bit(energy):
+    # given particles with every kind of entry: zero signal speeds, zero accelerations,
+    # walls, u = 0 and du/dt = 0, and large positive values
+    from psph.integrate import courant_force_energy_dt
+
+    rng = np.random.default_rng(5)
+    n = 4000
+    h = rng.uniform(0.01, 0.1, n)
+    vs = rng.uniform(0.0, 3.0, n) * (rng.random(n) > 0.1)
+    acc = rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-3, 3, (n, 1))
+    acc[rng.random(n) < 0.1] = 0.0
+    fixed = rng.random(n) < 0.05
+    u = rng.uniform(0.0, 2.0, n) * (rng.random(n) > 0.1)
+    du = rng.normal(size=n) * (rng.random(n) > 0.1)
+    courant, force, dt_max = 0.3, 0.25, 1.0
+    # when the step limit is taken in one pass and by the array expressions it replaced
+    got = courant_force_energy_dt(dt_max, h, vs, acc, fixed, u, du, courant, force, energy)
+    with np.errstate(divide="ignore"):
+        want = min(dt_max, float(np.min(courant * h / vs)))
+        amag = np.sqrt(np.sum(acc ** 2, axis=1))[~fixed]
+        want = min(want, float(np.min(force * np.sqrt(h[~fixed] / amag))))
+        hot = (np.abs(du) > 0) & (u > 0)
+        if energy > 0:
+            want = min(want, float(np.min(energy * u[hot] / np.abs(du)[hot])))
+    # then the two agree to the bit, and the step is below dt_max (a criterion bites)
+    assert got == want and got < dt_max
+    # and a wall's acceleration does not limit the step
+    fixed_all = np.ones(n, dtype=bool)
+    no_vs = np.zeros(n)
+    assert courant_force_energy_dt(dt_max, h, no_vs, acc, fixed_all, u, du, courant, force,
+                                   0.0) == dt_max
