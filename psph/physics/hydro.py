@@ -232,11 +232,11 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
     cand_pos = np.empty((3, 0 if reuse else npart))
     scratch = np.empty(0 if reuse else npart, dtype=np.int32)
     rows = kept_rows if reuse else scratch
-    # per-pair rows as long as the longest row list (the kept rows') or candidate
-    # list (grown when a cell's is longer)
-    cap = _longest_run(kept_start) if reuse else 0
+    # per-pair rows as long as the longest kept row list, or (selecting) any candidate
+    # list: address space, of which the pages of the longest list become resident.
+    # Allocated once: rebinding them inside the loop costs reference counting per target.
     (dx, dy, dz, dist2, f_row, vxj, vyj, vzj, prj, csj, rhoj, mj,
-     tx, ty, tz, tu, tmu) = _pair_scratch(cap)
+     tx, ty, tz, tu, tmu) = _pair_scratch(_longest_run(kept_start) if reuse else npart)
     box = np.empty(6)
     nc = 0
     group_end = 0
@@ -258,10 +258,6 @@ def _hydro_loop(code, dim, targets, pos, vel, mass, h, rho, pres, cs, cell_coord
                                      pos, cell_start, dims, runs, cand_row, cand_pos)
                 if group_end - t >= PRUNE_MIN_TARGETS:
                     nc = prune_candidates(nc, cand_row, cand_pos, box, cut2max)
-                if nc > cap:
-                    cap = 2 * nc
-                    (dx, dy, dz, dist2, f_row, vxj, vyj, vzj, prj, csj, rhoj, mj,
-                     tx, ty, tz, tu, tmu) = _pair_scratch(cap)
             a = 0
             m = select_within_at(px, py, pz, cut2, nc, cand_row, cand_pos, rows, 0, dist2)
         # each j read once into contiguous rows; then (dW/dr)/r and every pair's
