@@ -54,18 +54,21 @@ def pytest_configure(config):
 @pytest.fixture
 def with_and_without_kept_rows(monkeypatch):
     """run(make_simulation, steps) -> (store with the density pass's rows kept for the
-    later passes, store with nothing kept): the same steps of two fresh simulations."""
+    later passes, store with nothing kept): the same steps of two fresh simulations
+    (the bitwise density pass's or the fast mode's, whichever runs)."""
     import psph.simulation as sim_module
 
-    keep = sim_module.density_sum_keep
     kept_any = []
 
-    def spy(*args):
-        out = keep(*args)
-        kept_any.append(len(out[2]) > 0)
-        return out
+    def spy(keep):
+        def spied(*args):
+            out = keep(*args)
+            kept_any.append(len(out[2]) > 0)
+            return out
+        return spied
 
-    monkeypatch.setattr(sim_module, "density_sum_keep", spy)
+    for name in ("density_sum_keep", "density_pairs_once"):
+        monkeypatch.setattr(sim_module, name, spy(getattr(sim_module, name)))
 
     def run(make_simulation, steps):
         stores = []

@@ -55,27 +55,11 @@ def test_one_evaluation_equals_the_bitwise_loops_to_round_off(kernel, dim, n, h)
 
 @pytest.mark.parametrize("kernel, dim, n, h", [("gasper", 3, 12, 0.085), ("cubic", 3, 12, 0.11),
                                                ("gaussian", 2, 24, 0.045)])
-def test_the_force_pass_on_the_density_pass_rows_equals_its_own_selection(kernel, dim, n, h,
-                                                                         monkeypatch):
+def test_the_force_pass_on_the_density_pass_rows_equals_its_own_selection(
+        kernel, dim, n, h, with_and_without_kept_rows):
     # given the fast mode's density pass keeping each target's half of its pairs (a spy
     # checks it did) and, in a second run, keeping none (the force pass selects them)
-    import psph.simulation as sim_module
-
-    once = sim_module.density_pairs_once
-    kept_any = []
-
-    def spy(*args):
-        out = once(*args)
-        kept_any.append(len(out[2]) > 0)
-        return out
-
-    monkeypatch.setattr(sim_module, "density_pairs_once", spy)
-    stores = []
-    for rows in (sim_module.KEEP_ROWS, 0):
-        monkeypatch.setattr(sim_module, "KEEP_ROWS", rows)
-        kept_any.clear()
-        stores.append(box(kernel, dim, n, "fast", h).store)
-        assert any(kept_any) == (rows > 0)
+    stores = with_and_without_kept_rows(lambda: box(kernel, dim, n, "fast", h), 0)
     a, b = stores
     # then the same pairs are summed: equal neighbour counts and densities (the density
     # pass is the same loop), forces equal to 1e-13 of the largest (r^2 is recomputed
