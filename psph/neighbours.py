@@ -478,26 +478,6 @@ def select_within_at(xi, yi, zi, cut2, nc, cand_row, cand_pos, rows, at, dist2):
 
 
 @njit(inline="always")
-def row_offsets(px, py, pz, pos, rows, a, m, dx, dy, dz):
-    """x_i - x_j of the rows j = ``rows[a:a + m]`` into ``dx[:m]``, ``dy``, ``dz`` (the
-    differences :func:`select_within` squares)."""
-    for k in range(m):
-        j = np.uint64(rows[a + k])         # unsigned: no negative-index fix-up per access
-        dx[k] = px - pos[j, 0]
-        dy[k] = py - pos[j, 1]
-        dz[k] = pz - pos[j, 2]
-
-
-@njit(inline="always")
-def kept_offsets(px, py, pz, pos, kept_rows, a, m, dx, dy, dz, dist2):
-    """:func:`row_offsets` of the rows ``kept_rows[a:a + m]`` and their r^2 into
-    ``dist2[:m]``, with :func:`select_within`'s expression (the same bits as when they
-    were selected)."""
-    row_offsets(px, py, pz, pos, kept_rows, a, m, dx, dy, dz)
-    square_offsets(m, dx, dy, dz, dist2)
-
-
-@njit(inline="always")
 def square_offsets(m, dx, dy, dz, dist2):
     """dist2[:m] = r^2 of the offsets ``dx[:m]``, ``dy``, ``dz`` with
     :func:`select_within`'s expression (the same bits as when they were selected)."""
