@@ -229,9 +229,9 @@ def _hydro_once(code, dim, targets, slot, pos, vel, mass, h, rho, pres, cs, cell
     hh = h[targets[0]]
     cut2 = (support * hh) * (support * hh)
     xi2 = (xi * hh) * (xi * hh)
-    (dx, dy, dz, _, f_row, vxj, vyj, vzj, prj, csj, rhoj, mj,
+    # (the scratch's r^2 row holds |mu| here: r^2 is in _once_buffers' dist2)
+    (dx, dy, dz, mu_row, f_row, vxj, vyj, vzj, prj, csj, rhoj, mj,
      gx, gy, gz, ei, ej) = _pair_scratch(npart)
-    mu_row = np.empty(npart)
     reuse = kept_start.size > 0
     rows = kept_rows if reuse else np.empty(npart, dtype=np.int32)
     for t in range(n):
