@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # Set up what is missing for psph, and nothing that is already there.
 #
-#   bash jobs/setup.sh            # OS packages, .venv/, parallel h5py, psph (editable) + test extras
+#   bash jobs/setup.sh            # OS packages, .venv/, parallel h5py, psph (editable) + test and analysis extras
 #
 # Steps, each skipped when already done:
 #   1. Debian packages: Open MPI, parallel HDF5 (libhdf5-openmpi-dev), compilers, python3-venv
 #   2. a virtual environment at .venv/ in the repository root
 #   3. h5py built from source against the parallel HDF5 (DESIGN.md section 8);
 #      if that build fails, plain h5py from a wheel (serial snapshots still work)
-#   4. psph installed editable with its [test] extras
+#   4. psph installed editable with its [test] and [analysis] (yt) extras
 # Set PSPH_SKIP_APT=1 to skip step 1 (e.g. on a cluster with modules, see docs/cluster.md).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -75,10 +75,11 @@ fi
 
 # --- 4. psph itself -------------------------------------------------------
 stamp="$venv/.psph-installed"
-want="$(sha256sum pyproject.toml | cut -c1-16)"
+extras="test,analysis"
+want="$(sha256sum pyproject.toml | cut -c1-16) $extras"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-  log "installing psph (editable) with test extras"
-  pipq -e ".[test]"
+  log "installing psph (editable) with extras $extras"
+  pipq -e ".[$extras]"
   echo "$want" > "$stamp"
 fi
 log "ready: $("$vpy" -c 'import psph, h5py, mpi4py, numba; print("psph", psph.__version__, "| h5py", h5py.__version__, "mpi" if h5py.get_config().mpi else "serial", "| numba", numba.__version__)')"

@@ -78,9 +78,14 @@ class BinaryUnits:
         return u_code * self.temperature
 
     def cgs(self) -> dict:
-        """The five SWIFT snapshot units (mass, length, time, current, temperature) in cgs."""
-        return {"mass": self.mass, "length": self.length, "time": self.time,
-                "current": 1.0, "temperature": 1.0}
+        """The five SWIFT snapshot units (mass, length, time, current, temperature) in cgs.
+
+        The temperature unit is T0: a code temperature of 1 (u = 1 in units
+        of v0^2) is T0 kelvin.  psph stores no temperature dataset, so no
+        reader applies it; it is there so that the file says what u means.
+        """
+        return {"system": "binary", "mass": self.mass, "length": self.length,
+                "time": self.time, "current": 1.0, "temperature": self.temperature}
 
     @classmethod
     def from_scene(cls, scene) -> "BinaryUnits | None":
@@ -115,3 +120,37 @@ def describe_units(scene) -> str:
             f"{inj['temperature']:g} K = u {units.u_code(inj['temperature']):.4g}, particle "
             f"mass {m:.4g} = {m * units.mass:.4g} g")
     return "\n".join(lines)
+
+
+#: the /Units values of a scene without a physical scale (shock tubes, boxes, lattices)
+DIMENSIONLESS = {"system": "dimensionless", "mass": 1.0, "length": 1.0, "time": 1.0,
+                 "current": 1.0, "temperature": 1.0}
+
+
+def snapshot_units(scene) -> dict:
+    """The unit system of a scene's snapshots: ``system`` and the five units in cgs.
+
+    A binary scene (``[gravity] kind = "binary"``) is in :class:`BinaryUnits`:
+    length d, mass rho0 d^3, time d / v0, temperature T0 (``system =
+    "binary"``).  Every other scene has no physical scale: ``system =
+    "dimensionless"`` and 1 for each unit, which readers that need a number
+    (swiftsimio, yt) show as cm, g, s although the values are pure numbers.
+    ``scene`` is a Scene, a dict, or TOML text ('' or None: dimensionless).
+    """
+    if isinstance(scene, str):
+        import tomllib
+
+        scene = tomllib.loads(scene) if scene else {}
+    units = BinaryUnits.from_scene(scene if scene is not None else {})
+    return units.cgs() if units is not None else dict(DIMENSIONLESS)
+
+
+def describe_snapshot_units(units: dict) -> str:
+    """One line for ``psph info``: the unit system and each unit's cgs value."""
+    if units.get("system") == "dimensionless":
+        return ("units: dimensionless (the scene has no physical scale; the /Units values of 1 "
+                "are not cgs)")
+    velocity = units["length"] / units["time"]
+    return (f"units: {units.get('system', 'given')}: length {units['length']:.6g} cm, mass "
+            f"{units['mass']:.6g} g, time {units['time']:.6g} s, velocity {velocity:.6g} cm/s, "
+            f"temperature {units['temperature']:.6g} K")

@@ -11,6 +11,7 @@ DESIGN.md section 5.  One HDF5 file per checkpoint::
     /Handlers/<name>     attrs: each output handler's state (statistics monitor:
                          e0 and its last line; snapshots: next index, next time)
     /Parameters          attr scene_toml: the resolved scene
+    /Units, /Header      the scene's units as in a snapshot (psph.io.snapshot.write_units)
     /Code                attrs: psph_version, format
 
 Never lose a checkpoint: the file is written under ``<name>.tmp``, flushed to
@@ -188,6 +189,10 @@ def _write_meta(f, sim, n_total, nranks, end_time, handlers) -> None:
     for name, h in (handlers or {}).items():
         _write_attrs(hg.create_group(name), h.state())
     f.create_group("Parameters").attrs["scene_toml"] = sim.scene.to_toml()
+    from psph.io.snapshot import write_units
+    from psph.units import snapshot_units
+
+    write_units(f, snapshot_units(sim.scene))  # /Units, /Header UnitSystem: as in the snapshots
     code = f.create_group("Code")
     code.attrs["psph_version"] = __version__
     code.attrs["format"] = FORMAT

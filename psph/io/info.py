@@ -4,7 +4,8 @@ from __future__ import annotations
 import h5py
 import numpy as np
 
-from psph.io.snapshot import read_snapshot
+from psph.io.snapshot import read_snapshot, read_units
+from psph.units import describe_snapshot_units
 
 
 def snapshot_info(path, problems: list | None = None) -> str:
@@ -17,8 +18,11 @@ def snapshot_info(path, problems: list | None = None) -> str:
         return checkpoint_info(path, problems)
     snap = read_snapshot(path)
     lines = [f"{path}: {snap.code} {snap.version} snapshot, {snap.dimension}D",
-             f"  time {snap.time:.6g}, step {snap.step}, {snap.n_particles} particles, "
+             f"  time {snap.time:.6g}{_seconds(snap.time, snap.units)}, step {snap.step}, "
+             f"{snap.n_particles} particles, "
              f"box {np.array2string(snap.box_size, precision=4)}"]
+    if snap.units:
+        lines.append("  " + describe_snapshot_units(snap.units))
     lines += _field_lines(snap.fields)
     lines += _scene_lines(snap.scene)
     return "\n".join(lines)
@@ -44,6 +48,10 @@ def checkpoint_info(path, problems: list | None = None) -> str:
              f"  time {ck.time:.17g}, step {ck.step}, dt {ck.dt:.17g}, {ck.n_total} particles, "
              f"written on {ck.nranks} rank(s), end time {ck.end_time:g}",
              "  handlers: " + "; ".join(f"{k} {v}" for k, v in ck.handlers.items())]
+    with h5py.File(path, "r") as f:
+        units = read_units(f)
+    if units:
+        lines.append("  " + describe_snapshot_units(units))
     if ck.counters:
         lines.append("  counters: " + ", ".join(f"{k} = {v}" for k, v in ck.counters.items()))
     lines += _field_lines(ck.arrays)
@@ -62,6 +70,13 @@ def checkpoint_info(path, problems: list | None = None) -> str:
         raise CheckpointError(f"checkpoint {path!r}: its scene_toml is not valid TOML ({exc}): "
                               "the file is damaged") from None
     return "\n".join(lines)
+
+
+def _seconds(t, units) -> str:
+    """' (T s)' for a snapshot with physical units, else ''."""
+    if not units or units.get("system") == "dimensionless":
+        return ""
+    return f" ({t * units['time']:.6g} s)"
 
 
 def _is_checkpoint(path) -> bool:

@@ -65,7 +65,7 @@ def write_snapshot(sim, path) -> None:
                              s["internal_energy"], s["pressure"], s["sound_speed"])
     header = dict(time=sim.time, step=sim.step_count, dimension=sim.dim,
                   box_size=np.asarray(sim.box_hi - sim.box_lo)[: sim.dim],
-                  scene_text=sim.scene.to_toml())
+                  box_lo=np.asarray(sim.box_lo)[: sim.dim], scene_text=sim.scene.to_toml())
     writer = getattr(sim.domain, "write_snapshot", None)
     if writer is not None:
         writer(path, s, header)

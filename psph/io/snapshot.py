@@ -1,8 +1,12 @@
 """HDF5 snapshots in the SWIFT layout (DESIGN.md section 5).
 
 One file per output.  ``/Header`` carries length-1 array attributes (a scalar
-makes swiftsimio fail), ``/Units`` the five cgs units, ``/PartType0`` the
-particle datasets, each with the five unit-exponent attributes.  1D and 2D
+makes swiftsimio fail), ``/Units`` the cgs values of the scene's five code
+units (:func:`psph.units.snapshot_units`: a binary scene's d, rho0 d^3, d / v0
+and T0; 1 for a dimensionless scene, which ``/Header`` ``UnitSystem`` then
+says), ``/PartType0`` the particle datasets, each with the five
+unit-exponent attributes, its cgs conversion factor and the flag that it is
+a physical (not comoving) value.  1D and 2D
 runs still store 3-component ``Coordinates`` and ``Velocities``.  The resolved
 scene (TOML text) and the psph version are stored in ``/Parameters`` so that a
 snapshot says how it was made.
@@ -64,6 +68,10 @@ class Snapshot:
     scene_text: str = ""
     code: str = "psph"
     version: str = ""
+    #: the unit system (``system`` and the five cgs units, :func:`read_units`); {} without /Units
+    units: dict = field(default_factory=dict)
+    #: the domain's lower corner (``/Header`` ``BoxLow``), None in files written without it
+    box_low: np.ndarray | None = None
 
     @property
     def scene(self) -> dict:
@@ -99,14 +107,28 @@ def _reproducibility(scene_text: str) -> str:
         return "unknown"
 
 
-def write_header(f: h5py.File, *, time, step, dimension, box_size, n_total, scene_text, units=None):
-    """Write /Header, /Units, /Parameters and /Code of a snapshot."""
+def write_header(f: h5py.File, *, time, step, dimension, box_size, n_total, scene_text, units=None,
+                 box_lo=None):
+    """Write /Header, /Units, /Parameters and /Code of a snapshot.
+
+    ``units`` (mass, length, time, current, temperature in cgs, and
+    ``system``) defaults to the scene's, :func:`psph.units.snapshot_units`.
+    ``box_lo`` is the domain's lower corner (``/Header`` ``BoxLow``; SWIFT's
+    box starts at 0, psph's need not).
+    """
+    from psph.units import snapshot_units
+
+    units = dict(units) if units is not None else snapshot_units(scene_text)
     hdr = f.create_group("Header")
     box = np.zeros(3)
     box[: len(box_size)] = box_size
     counts = np.zeros(7, dtype=np.uint64)
     counts[0] = n_total
     hdr.attrs["BoxSize"] = box
+    if box_lo is not None:
+        low = np.zeros(3)
+        low[: len(box_lo)] = box_lo
+        hdr.attrs["BoxLow"] = low
     hdr.attrs["NumPart_ThisFile"] = counts
     hdr.attrs["NumPart_Total"] = counts
     hdr.attrs["NumPart_Total_HighWord"] = np.zeros(7, dtype=np.uint64)
@@ -118,13 +140,7 @@ def write_header(f: h5py.File, *, time, step, dimension, box_size, n_total, scen
     hdr.attrs["Redshift"] = np.array([0.0])
     hdr.attrs["Scale-factor"] = np.array([1.0])
     hdr.attrs["Code"] = "psph"
-    u = f.create_group("Units")
-    units = units or {}
-    for key, name in zip(_UNIT_NAMES, ("mass", "length", "time", "current", "temperature")):
-        label = {"U_M": "Unit mass in cgs (U_M)", "U_L": "Unit length in cgs (U_L)",
-                 "U_t": "Unit time in cgs (U_t)", "U_I": "Unit current in cgs (U_I)",
-                 "U_T": "Unit temperature in cgs (U_T)"}[key]
-        u.attrs[label] = np.array([float(units.get(name, 1.0))])
+    write_units(f, units)
     par = f.create_group("Parameters")
     par.attrs["scene_toml"] = scene_text
     code = f.create_group("Code")
@@ -134,17 +150,82 @@ def write_header(f: h5py.File, *, time, step, dimension, box_size, n_total, scen
     code.attrs["reproducibility"] = _reproducibility(scene_text)
 
 
+#: the /Units attribute of each unit (SWIFT's names; swiftsimio reads exactly these five)
+UNIT_LABELS = {"mass": "Unit mass in cgs (U_M)", "length": "Unit length in cgs (U_L)",
+               "time": "Unit time in cgs (U_t)", "current": "Unit current in cgs (U_I)",
+               "temperature": "Unit temperature in cgs (U_T)"}
+_UNIT_CGS = ("g", "cm", "s", "A", "K")
+_DESCRIPTIONS = {
+    "Coordinates": "Positions (3 components; unused ones 0 in 1D and 2D)",
+    "Velocities": "Velocities (3 components; unused ones 0 in 1D and 2D)",
+    "Masses": "Masses", "InternalEnergies": "Specific internal energies u",
+    "Densities": "SPH densities", "Pressures": "Pressures",
+    "SmoothingLengths": "Smoothing lengths h (the kernel's support is a multiple of h: "
+                        "/Parameters scene_toml [kernel])",
+    "ParticleIDs": "Unique particle ids", "IsFixed": "1 for fixed (wall) particles",
+    "Accelerations": "Accelerations"}
+
+
+def write_units(f: h5py.File, units: dict) -> None:
+    """Write ``/Units`` (the five cgs values) and ``/Header`` ``UnitSystem``.
+
+    Only the five SWIFT attributes go into ``/Units``: swiftsimio reads every
+    attribute there as a unit and fails on any other.  The system's name
+    ("binary", "dimensionless") is ``/Header`` ``UnitSystem``.
+    """
+    u = f.require_group("Units")
+    for name, label in UNIT_LABELS.items():
+        u.attrs[label] = np.array([float(units.get(name, 1.0))])
+    f.require_group("Header").attrs["UnitSystem"] = str(units.get("system", "given"))
+
+
+def read_units(f: h5py.File) -> dict:
+    """The unit system of an open snapshot or checkpoint ({} when it has no /Units)."""
+    if "Units" not in f:
+        return {}
+    out = {name: float(np.ravel(f["Units"].attrs[label])[0])
+           for name, label in UNIT_LABELS.items() if label in f["Units"].attrs}
+    system = f["Header"].attrs.get("UnitSystem", "") if "Header" in f else ""
+    out["system"] = (system.decode() if isinstance(system, bytes) else str(system)) or "cgs"
+    return out
+
+
 def create_datasets(f: h5py.File, n_total: int, dtypes: dict) -> dict:
-    """Create the /PartType0 datasets (global size n_total); returns name -> dataset."""
+    """Create the /PartType0 datasets (global size n_total); returns name -> dataset.
+
+    Each dataset gets SWIFT's unit metadata from the file's /Units (written
+    first by :func:`write_header`): the five exponents, the cgs conversion
+    factor and its expression, and "Value stored as physical" = 1 with
+    "Property can be converted to comoving" = 0, so that swiftsimio reads
+    physical (not comoving) values in the scene's units.
+    """
+    units = read_units(f)
+    dimensionless = units.get("system") == "dimensionless"
     grp = f.create_group("PartType0")
     out = {}
     for name, (dtype, ncomp) in dtypes.items():
         shape = (n_total, ncomp) if ncomp > 1 else (n_total,)
         ds = grp.create_dataset(name, shape=shape, dtype=dtype)
-        for uname, e in zip(_UNIT_NAMES, _UNIT_EXPONENTS.get(name, (0,) * 5)):
+        exponents = _UNIT_EXPONENTS.get(name, (0,) * 5)
+        for uname, e in zip(_UNIT_NAMES, exponents):
             ds.attrs[f"{uname} exponent"] = np.array([float(e)])
         ds.attrs["a-scale exponent"] = np.array([0.0])
         ds.attrs["h-scale exponent"] = np.array([0.0])
+        factor = 1.0
+        for unit, e in zip(("mass", "length", "time", "current", "temperature"), exponents):
+            factor *= units.get(unit, 1.0) ** e
+        ds.attrs["Conversion factor to CGS (not including cosmological corrections)"] = \
+            np.array([factor])
+        ds.attrs["Conversion factor to physical CGS (including cosmological corrections)"] = \
+            np.array([factor])
+        symbol = " ".join(f"{c}**{e:g}" if e != 1 else c
+                          for c, e in zip(_UNIT_CGS, exponents) if e) or "dimensionless"
+        ds.attrs["Expression for physical CGS units"] = (
+            "dimensionless (code units: the scene has no physical scale)" if dimensionless
+            else f"{factor:.9g} {symbol}")
+        ds.attrs["Value stored as physical"] = np.array([1], dtype=np.int32)
+        ds.attrs["Property can be converted to comoving"] = np.array([0], dtype=np.int32)
+        ds.attrs["Description"] = _DESCRIPTIONS.get(name, name)
         out[name] = ds
     return out
 
@@ -302,4 +383,6 @@ def _read_open(f, path) -> Snapshot:
         scene_text=scene_text,
         code=str(code),
         version=str(version),
+        units=read_units(f),
+        box_low=(np.asarray(hdr["BoxLow"], dtype=float)[:dim] if "BoxLow" in hdr else None),
     )
