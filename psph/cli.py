@@ -1,4 +1,4 @@
-"""Command line: ``psph run | resume | compare | info | plot | report | bench [step | tradeoff | scaling]``.
+"""Command line: ``psph run | resume | compare | info | xdmf | plot | report | bench [step | tradeoff | scaling]``.
 
 Errors the user can fix (a bad scene, a missing file, an unwritable output
 directory) print one line, ``psph: error: ...``, and exit with status 2.
@@ -134,6 +134,12 @@ def _parser() -> argparse.ArgumentParser:
 
     i = sub.add_parser("info", help="summarise a snapshot or a checkpoint")
     i.add_argument("file")
+
+    x = sub.add_parser("xdmf", help="XDMF for ParaView / VisIt: RUN_DIR/snapshots.xdmf",
+                       description="Write an XDMF file that points into the HDF5 snapshots: "
+                       "for a run directory, RUN_DIR/snapshots.xdmf (every snapshot, a time "
+                       "series); for a snapshot, snapshot_NNNN.xdmf beside it.")
+    x.add_argument("target", help="run directory (the --out of psph run) or a snapshot file")
 
     pl = sub.add_parser("plot", help="PNGs of a run's last snapshot into RUN_DIR/plots/",
                         description="A disc run gets the paper's Figs. 2-5 and a swiftsimio "
@@ -346,6 +352,10 @@ def _dispatch(args) -> int:
         print(snapshot_info(args.file, problems))
         if problems:  # summarised for the diagnosis, but not a file to use
             raise problems[0]
+        return 0
+    if args.command == "xdmf":
+        from psph.io.xdmf import write_xdmf
+        print(write_xdmf(args.target))
         return 0
     if args.command == "plot":
         from psph.analysis.disc_plots import plot_run
