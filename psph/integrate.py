@@ -96,7 +96,7 @@ def courant_force_energy_dt(dt, h, vs, acc, fixed, u, du_dt, courant, force, ene
     return dt
 
 
-def _kick(sim, dt_half):
+def _kick(sim, dt_half, last=False):
     s = sim.store
     move = ~s["fixed"]
     # every rank takes part in the reduction, with or without wall particles
@@ -107,7 +107,7 @@ def _kick(sim, dt_half):
     else:
         s["velocity"][move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
                                             sim.frame_rotation, dt_half)
-    s["internal_energy"] += s["du_dt"] * dt_half
+    sim.kick_internal_energy(dt_half, last)
     if s.has("av_alpha_rate"):
         # the viscosity switch (Morris & Monaghan 1997), kept within [alpha_min, alpha]
         ph = sim.physics
@@ -137,10 +137,10 @@ def kdk_step(sim, dt: float) -> None:
         v_pred = s["velocity"].copy()
         v_pred[move] = kick_velocity(s["velocity"][move], s["acceleration"][move],
                                      sim.frame_rotation, half)
-    u_pred = s["internal_energy"] + s["du_dt"] * half
+    u_pred = sim.predict_internal_energy(half)
     sim.drift_dt = dt    # the Cullen & Dehnen switch's d(div v)/dt
     sim.compute_forces(v_pred, u_pred)
-    _kick(sim, half)
+    _kick(sim, half, last=True)
     check_internal_energy(sim, sim.time + dt)
 
 

@@ -48,6 +48,9 @@ FIELD_TYPES = {
     "av_alpha_rate": (np.float64, 1),
     # Cullen & Dehnen (2010) switch: div v of the last force evaluation
     "div_v": (np.float64, 1),
+    # disc thermodynamics (psph.physics.thermal): the hydro and viscosity heating du/dt
+    # of the last force evaluation, which the locally isothermal gas or cooling acts on
+    "heating": (np.float64, 1),
 }
 
 #: fields every run has

@@ -58,6 +58,20 @@ def in_range(lo, hi, lo_open=False):
 
 NUMBER = (int, float)
 
+
+def _profile_keys(what: str) -> dict:
+    """The keys of a disc temperature profile (psph.physics.thermal), for ``what``."""
+    return {
+        "aspect_ratio": Key(NUMBER, 0.05, in_range(0.0, 1.0, lo_open=True),
+                            doc=f"{what}: H/R = c_s / v_K at R = r0 about the primary"),
+        "r0": Key(NUMBER, 0.1, positive, doc=f"{what}: the profile's reference radius"),
+        "q": Key(NUMBER, 0.375, in_range(-2.0, 2.0),
+                 doc=f"{what}: c_s proportional to R^-q (0.375: T ~ R^-3/4)"),
+        "centre": Key(str, "primary", choices=("primary", "binary"),
+                      doc=f"{what}: R about the primary, or both stars' distances "
+                          "(c_s^2 ~ (M1/R1 + M2/R2)^(2q))"),
+    }
+
 #: scheme -> the [kernel] keys it sets.  A scheme lives in [kernel] because every
 #: key it sets is a [kernel] key (so are the h rules an adaptive scheme will add):
 #: the keys that override it sit beside it, in the same table.
@@ -154,9 +168,21 @@ SCHEMA = {
                                  "40 in 3D); 0: every neighbour inside the cutoff"),
     },
     "eos": {
-        "type": Key(str, "ideal", choices=("ideal", "isothermal")),
+        "type": Key(str, "ideal", choices=("ideal", "isothermal", "locally_isothermal"),
+                    doc="ideal gas; isothermal: one sound speed; locally_isothermal: "
+                        "c_s(x) of the profile below (docs/disc.md)"),
         "gamma": Key(NUMBER, 5.0 / 3.0, in_range(1.0, 10.0, lo_open=True)),
         "sound_speed": Key(NUMBER, 1.0, positive, doc="isothermal sound speed"),
+        **_profile_keys("locally_isothermal"),
+    },
+    "cooling": {
+        "kind": Key(str, "none", choices=("none", "beta"),
+                    doc="beta: du/dt = -(u - u_eq) Omega_K / beta towards the profile "
+                        "below, integrated exactly (docs/disc.md); none: no cooling"),
+        "beta": Key(NUMBER, 1.0, positive, doc="cooling time in units of 1 / Omega_K"),
+        "target": Key(str, "profile", choices=("profile", "zero"),
+                      doc="u_eq of the profile below, or zero (Gammie 2001)"),
+        **_profile_keys("beta cooling"),
     },
     "physics": {
         "pressure": Key(bool, True, doc="pressure force on/off (off: AV only, ring test)"),
@@ -208,7 +234,22 @@ SCHEMA = {
         "mass": Key(NUMBER, 1.0, positive, doc="point mass in code units (G = 1)"),
     },
     "injection": {
-        "enabled": Key(bool, False, doc="the cone of injectors at L1 (binary only)"),
+        "enabled": Key(bool, False, doc="gas injected at L1 (binary only)"),
+        "mode": Key(str, "cone", choices=("cone", "rate"),
+                    doc="cone: the paper's cone of injectors that refill when free; rate: "
+                        "a stream at a set mass-transfer rate (docs/disc.md)"),
+        "mass_rate": Key(NUMBER, 8.0e16, positive,
+                         doc="mode = 'rate': mass-transfer rate, g/s (the paper's 8e16)"),
+        "stream_width": Key(NUMBER, 0.01, positive,
+                            doc="mode = 'rate': standard deviation of the stream's Gaussian "
+                                "cross-section (code units)"),
+        "stream_angle": Key(NUMBER, 0.0, in_range(-90.0, 90.0),
+                            doc="mode = 'rate': the stream's direction in the orbital plane, "
+                                "degrees from the line of centres, positive towards +y (the side "
+                                "the Coriolis force turns the stream to)"),
+        "offset": Key(NUMBER, 1.0, in_range(0.0, 100.0),
+                      doc="mode = 'rate': where particles appear, spacings downstream of L1"),
+
         "aperture": Key(NUMBER, 57.0, in_range(0.0, 120.0, lo_open=True),
                         doc="full opening angle of the cone, degrees"),
         "length": Key(NUMBER, 0.05, positive, doc="length of the cone from L1 (code units)"),
@@ -740,10 +781,34 @@ def _disc_checks(d: dict, source: str) -> None:
         raise SceneError(f"{source}: [boundaries] outer_radius = {b['outer_radius']!r}: must be "
                          "in (0, 1): the secondary sits at distance 1 (the separation) from the "
                          "primary")
-    if inj["enabled"]:
+    if inj["enabled"] and inj["mode"] == "rate":
+        if inj["offset"] * inj["spacing"] * d["kernel"]["h"] >= x_l1 - b["accretion_radius"]:
+            raise SceneError(f"{source}: [injection] offset = {inj['offset']!r} spacings puts "
+                             "the stream's start beyond the accretion sphere; lower it")
+    elif inj["enabled"]:
         from psph.boundaries.injection import cone_points
 
         if inj["length"] >= x_l1 - b["accretion_radius"]:
+    thermal = [(d["eos"]["type"] == "locally_isothermal", "[eos] type = 'locally_isothermal'"),
+               (d["cooling"]["kind"] != "none", f"[cooling] kind = {d['cooling']['kind']!r}")]
+    for on, what in thermal:
+        if on and g["kind"] == "none":
+            raise SceneError(f"{source}: {what} needs a central mass for its profile and "
+                             "Omega_K: set [gravity] kind = 'binary' or 'point_mass'")
+        if on and d["time"]["block_steps"]:
+            raise SceneError(f"{source}: {what} with [time] block_steps = true: the disc "
+                             "thermodynamics runs with one global time step; set "
+                             "time.block_steps = false")
+        for sec in ("eos", "cooling"):
+            if on and d[sec]["centre"] == "binary" and g["kind"] != "binary" \
+                    and what.startswith(f"[{sec}]"):
+                raise SceneError(f"{source}: [{sec}] centre = 'binary' needs [gravity] kind "
+                                 "= 'binary'; use centre = 'primary'")
+    if d["cooling"]["kind"] != "none" and d["eos"]["type"] != "ideal":
+        raise SceneError(f"{source}: [cooling] kind = {d['cooling']['kind']!r} with [eos] type "
+                         f"= {d['eos']['type']!r}: cooling acts on an ideal gas's internal "
+                         "energy; set eos.type = 'ideal' (or cooling.kind = 'none': the "
+                         "locally isothermal gas is cooling's beta -> 0 limit)")
             raise SceneError(f"{source}: [injection] length = {inj['length']!r}: must be < "
                              f"{x_l1 - b['accretion_radius']:.4g} (from L1 at x = {x_l1:.4g} to "
                              "the accretion sphere)")

@@ -35,7 +35,7 @@ from psph.physics.asph import (density_symmetrised, hydro_forces_variable_h, ome
 from psph.physics.capped import cap_radii2, density_capped, hydro_forces_capped
 from psph.physics.density import (KEEP_ROWS, NOTHING_KEPT, density_sum, density_sum_keep,
                                   volume_self_term)
-from psph.physics.eos import IDEAL, ISOTHERMAL, pressure_and_sound_speed
+from psph.physics.eos import IDEAL, ISOTHERMAL, LOCALLY_ISOTHERMAL, pressure_and_sound_speed
 from psph.physics.hydro import AV_FORMS, hydro_forces_kept
 from psph.physics.pairs_once import (density_pairs_once, half_offsets, hydro_pairs_once,
                                      target_slots)
@@ -134,7 +134,8 @@ class Physics:
         kernel = get_kernel(k.type, scene.dim, k.cutoff, k.normalisation, self_term)
         return cls(
             kernel=kernel,
-            eos=IDEAL if scene.eos.type == "ideal" else ISOTHERMAL,
+            eos={"ideal": IDEAL, "isothermal": ISOTHERMAL,
+                 "locally_isothermal": LOCALLY_ISOTHERMAL}[scene.eos.type],
             gamma=scene.eos.gamma,
             sound_speed=scene.eos.sound_speed,
             pressure=scene.physics.pressure,
@@ -277,6 +278,8 @@ class Simulation:
             for f in t.fields:
                 store.add_field(f)
         self.frame_rotation = sum(t.frame_rotation for t in self.terms)
+        #: the disc thermodynamics (locally isothermal or cooling), or None
+        self.thermal = self.term("thermal")
         self.cutoff = self.physics.kernel.radius(float(np.max(store["smoothing_length"]))
                                                  if store.n else scene.kernel.h)
         self.cutoff = self.domain.max(self.cutoff)
@@ -286,6 +289,8 @@ class Simulation:
             # new particles get ids above every initial one (the injectors' id formula)
             self.counters["id_base"] = int(self.domain.max(
                 float(store["ids"].max()) if store.n else -1.0)) + 1
+            if self.thermal is not None:
+                self.thermal.initial(self)
             self.apply_boundaries(0.0)
             self.compute_forces()
             self._check_sampling()
@@ -320,6 +325,23 @@ class Simulation:
         if self.block is None:
             return np.ones(self.store.n, dtype=bool)
         return self.block.at_step_end(self)
+
+    def kick_internal_energy(self, tau, last: bool = False) -> None:
+        """u of a half kick of ``tau``: u += (du/dt) tau, or the disc thermodynamics'
+        update (:mod:`psph.physics.thermal`); ``last``: the step's closing kick."""
+        s = self.store
+        if self.thermal is None:
+            s["internal_energy"] += s["du_dt"] * tau
+        else:
+            self.thermal.kick(self, tau, last)
+
+    def predict_internal_energy(self, tau) -> np.ndarray:
+        """u at the end of the step for the force evaluation, ``tau`` after the first
+        half kick, at the drifted positions."""
+        s = self.store
+        if self.thermal is None:
+            return s["internal_energy"] + s["du_dt"] * tau
+        return self.thermal.predict(self, tau)
 
     def potential(self, pos) -> np.ndarray:
         """External potential (per unit mass) at positions ``pos``; zero without gravity."""
@@ -501,6 +523,8 @@ class Simulation:
             for t in self._pass["external"]:
                 t.external(self, s["position"], acc)
             s["acceleration"] = acc
+            if self.thermal is not None:
+                s["heating"] = du_dt
             s["du_dt"] = du_dt if ph.eos == IDEAL else 0.0
         else:
             rows = np.flatnonzero(active)
@@ -508,6 +532,8 @@ class Simulation:
             for t in self._pass["external"]:
                 t.external(self, s["position"][rows], acc_a)
             s["acceleration"][rows] = acc_a
+            if self.thermal is not None:
+                s["heating"][rows] = du_dt[rows]
             s["du_dt"][rows] = du_dt[rows] if ph.eos == IDEAL else 0.0
         s["signal_speed"][perm] = vsig
         if self.block is not None:

@@ -230,6 +230,53 @@ def fit_slope(r_bins, q_bins, fit_range=FIT_RANGE) -> dict:
     return {"slope": float(s), "intercept": float(a), "n_bins": n, "range": tuple(fit_range)}
 
 
+def circularity(position, velocity, fit_range=FIT_RANGE) -> dict:
+    """Median |v_r| / v_phi about the primary of the particles with r_xy in ``fit_range``
+    (inertial-frame v_phi = j / r_xy; v_r is the same in both frames): 0 for circular
+    orbits, about 1 or more for gas falling through.  NaN without particles there."""
+    p, v = vectors3(position), vectors3(velocity)
+    r = cylindrical_radius(p)
+    use = (r >= fit_range[0]) & (r <= fit_range[1])
+    if not use.any():
+        return {"median": float("nan"), "n": 0}
+    rr = r[use]
+    v_r = (p[use, 0] * v[use, 0] + p[use, 1] * v[use, 1]) / rr
+    v_phi = inertial_angular_momentum(p[use], v[use]) / rr
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.abs(v_r) / np.abs(v_phi)
+    return {"median": float(np.median(ratio)), "n": int(use.sum())}
+
+
+def energy_budget(stats: dict) -> dict:
+    """The open system's energy per channel at the last statistics line.
+
+    For each channel (injected, accreted, ejected: cumulative; present: the gas
+    now) its mass, energy E = sum m (v^2/2 + u + Phi) and mean specific energy
+    E / mass; the radiated energy (what the disc thermodynamics removed, no
+    mass); E0, the closure E - E0 - (E_in - E_acc - E_ej - E_rad) and the
+    monitor's energy error, that closure over |E0| + |E_in|.
+    """
+    last = {k: float(v[-1]) for k, v in stats.items() if len(v)}
+    e0 = float(stats["total"][0]) if "total" in stats and len(stats["total"]) else 0.0
+
+    def channel(mass, energy):
+        return {"mass": mass, "energy": energy,
+                "specific": energy / mass if mass > 0 else float("nan")}
+
+    out = {name: channel(last.get(f"{name}_mass", 0.0), last.get(f"{name}_energy", 0.0))
+           for name in ("injected", "accreted", "ejected")}
+    out["present"] = channel(last.get("mass", 0.0), last.get("total", 0.0))
+    out["radiated"] = {"energy": last.get("radiated_energy", 0.0)}
+    e_out = sum(out[k]["energy"] for k in ("accreted", "ejected", "radiated"))
+    closure = out["present"]["energy"] - e0 - (out["injected"]["energy"] - e_out)
+    scale = abs(e0) + abs(out["injected"]["energy"])
+    out["initial"] = e0
+    out["closure"] = closure
+    out["closure_relative"] = closure / scale if scale else 0.0
+    out["energy_error"] = last.get("energy_error", float("nan"))
+    return out
+
+
 def disc_structure(fields: dict, scene: dict, fit_range=FIT_RANGE,
                    fraction: float = SPREAD_FRACTION) -> dict:
     """The snapshot part of the disc report.
@@ -274,6 +321,7 @@ def disc_structure(fields: dict, scene: dict, fit_range=FIT_RANGE,
         "n_disc": int(np.count_nonzero(disc)),
         "n_bound": int(np.count_nonzero(bound_mask(pos, vel, geometry))),
         "spread": latitudinal_spread(pos[disc], fraction),
+        "circularity": circularity(pos[disc], vel[disc], fit_range),
         "profiles": profiles,
         "fit_range": tuple(fit_range),
         "l1_x": geometry.l1_x,
@@ -450,6 +498,7 @@ def disc_report(run_dir, window: float | None = None, fit_range=FIT_RANGE) -> di
         "h": float(scene.get("kernel", {}).get("h", float("nan"))),
         **structure,
         "rates": injection_rates(stats, scene, window),
+        "energy": energy_budget(stats),
     }
 
 
@@ -470,10 +519,21 @@ def format_disc_report(rep: dict) -> str:
         f"disc particles within +-{sp['half_deg']:.2f} deg of the orbital plane",
     ]
     for name, label in (("j", "j(r_xy)"), ("temperature", "T(r_xy)")):
-        fit = rep["profiles"][name]["fit"]
-        lines.append(f"{label:<10s} slope {fit['slope']:+.3f} over {a:g} <= r_xy <= {b:g} "
-                     f"({fit['n_bins']} bins; standard disc "
-                     f"{rep['profiles'][name]['standard_slope']:+.2f})")
+        prof = rep["profiles"][name]
+        fit = prof["fit"]
+        std = f"standard disc {prof['standard_slope']:+.2f}"
+        if fit["n_bins"] < 2:
+            lines.append(f"{label:<10s} too few particles: {fit['n_bins']} bin(s) of "
+                         f"{MIN_BIN_COUNT} or more in {a:g} <= r_xy <= {b:g} (a slope needs "
+                         f"2; {std})")
+        else:
+            lines.append(f"{label:<10s} slope {fit['slope']:+.3f} over {a:g} <= r_xy <= {b:g} "
+                         f"({fit['n_bins']} bins of {MIN_BIN_COUNT} or more; {std})")
+    circ = rep.get("circularity")
+    if circ is not None:
+        lines.append(f"orbits     median |v_r| / v_phi {circ['median']:.3f} over {a:g} <= r_xy "
+                     f"<= {b:g} ({circ['n']} disc particles; 0 for circular orbits)"
+                     if circ["n"] else f"orbits     no disc particle in {a:g} <= r_xy <= {b:g}")
     t0, t1 = rt["window"]
     lines += [
         f"rates      over t = {t0:.6g} .. {t1:.6g} ({rt['lines']} statistics lines), "
@@ -489,6 +549,19 @@ def format_disc_report(rep: dict) -> str:
         f"EEPR       median (dE/dt)/E = {rt['eepr_median']:.4g} per code time over the window "
         f"(median |EEPR| {rt['eepr_abs_median']:.4g})",
     ]
+    en = rep.get("energy")
+    if en is not None:
+        lines.append("energy     budget per channel (mass, energy m (v^2/2 + u + Phi), mean "
+                     "specific energy; code units)")
+        for name in ("injected", "accreted", "ejected", "present"):
+            c = en[name]
+            lines.append(f"  {name:<9s} {c['mass']:10.4g} {c['energy']:+11.4g} "
+                         f"{c['specific']:+10.4g}")
+        lines.append(f"  radiated  {'':10s} {en['radiated']['energy']:+11.4g}   (removed by "
+                     "the disc thermodynamics; negative: added)")
+        lines.append(f"  closure   E - E0 - (E_in - E_acc - E_ej - E_rad) = {en['closure']:+.3g} "
+                     f"(E0 = {en['initial']:+.4g}); energy error {en['energy_error']:+.3e} of "
+                     "|E0| + |E_in| (the monitor's)")
     return "\n".join(lines)
 
 

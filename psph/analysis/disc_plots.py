@@ -3,7 +3,8 @@
 From the last snapshot: the XY particle plot with the critical Roche
 surface through L1, the r_xy-z plot of the disc particles folded onto one
 meridional plane, j(r_xy) and T(r_xy) with their fitted slopes, and a face-on
-surface-density map made by swiftsimio's SPH projection; from statistics.csv:
+surface-density map (each particle's mass spread by the column of a Gaussian
+kernel of width h); from statistics.csv:
 the injection, accretion and ejection rates and the bound count against time.
 Definitions are those of :mod:`psph.analysis.disc`.
 """
@@ -11,12 +12,11 @@ from __future__ import annotations
 
 import math
 import os
-import warnings
 
 import numpy as np
 
 from psph.analysis.disc import (
-    FIT_RANGE, RocheGeometry, cylindrical_radius, disc_structure, inertial_angular_momentum,
+    FIT_RANGE, MIN_BIN_COUNT, RocheGeometry, cylindrical_radius, disc_structure, inertial_angular_momentum,
     injection_rates, load_disc_run, scene_key, vectors3)
 from psph.io.snapshot import SnapshotError
 from psph.units import BinaryUnits
@@ -102,17 +102,20 @@ def plot_rz(snap, scene, structure, path) -> str:
     ax.plot(r, pos[:, 2], ".", ms=1.5, color="tab:blue")
     ax.plot([], [], ".", ms=6, color="tab:blue", label=f"disc particles ({len(r)})")
     r_max = 1.05 * float(r.max()) if r.size else 0.5
-    z_max = min(r_max, max(0.1 * r_max, 1.1 * float(np.abs(pos[:, 2]).max()) if r.size else 0))
+    z_max = min(r_max, max(0.02 * r_max, 1.1 * float(np.abs(pos[:, 2]).max()) if r.size else 0))
     if math.isfinite(sp["half_deg"]):
         t = math.tan(math.radians(sp["half_deg"]))
         ax.plot([0, r_max], [0, r_max * t], "k--", lw=0.8,
                 label=f"spread {sp['full_deg']:.1f} deg ({100 * sp['fraction']:.0f} % inside)")
         ax.plot([0, r_max], [0, -r_max * t], "k--", lw=0.8)
+    else:
+        ax.text(0.5, 0.5, "no disc particles", transform=ax.transAxes, ha="center")
     ax.set_xlim(0, r_max)
     ax.set_ylim(-z_max, z_max)
-    ax.set_aspect("equal")  # angles as they are
+    # the panel fills its canvas: z is stretched by the ratio of the two ranges
+    stretch = (r_max / 9.0) / (2.0 * z_max / 5.0)
     ax.set_xlabel("r_xy / d")
-    ax.set_ylabel("z / d")
+    ax.set_ylabel(f"z / d   (z axis stretched {stretch:.2g} x)" if stretch > 1.05 else "z / d")
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title(_title(snap, scene, structure["n_disc"]), fontsize=9)
     fig.savefig(path, dpi=110)
@@ -153,6 +156,17 @@ def plot_profiles(snap, scene, structure, path) -> str:
             s0 = prof["standard_slope"]
             ax.loglog(rr, q_mid * (rr / mid) ** s0, "k--", lw=1,
                       label=f"standard disc: slope {s0:+.2f}")
+        else:
+            ax.text(0.5, 0.5, f"too few particles: {fit['n_bins']} bin(s) with "
+                    f"{MIN_BIN_COUNT} or more\nin {a:g} <= r_xy <= {b:g} (a slope needs 2)",
+                    transform=ax.transAxes, ha="center", va="center", fontsize=9)
+            mid = math.sqrt(a * b)
+            s0 = prof["standard_slope"]
+            if q[pos_q].size:
+                q_mid = float(np.median(q[pos_q]))
+                rr = np.geomspace(a, b, 20)
+                ax.loglog(rr, q_mid * (rr / mid) ** s0, "k--", lw=1,
+                          label=f"standard disc: slope {s0:+.2f}")
         ax.axvspan(a, b, color="tab:red", alpha=0.06, lw=0)
         # plain numbers at 1-2-5 radii: the default minor labels overlap
         ax.xaxis.set_minor_formatter(NullFormatter())
@@ -210,51 +224,61 @@ def plot_rates(stats, scene, path, window=None) -> str:
     return os.fspath(path)
 
 
-def surface_density_map(snapshot_path, half_width: float, resolution: int = 256):
-    """Face-on Sigma in code units (rho0 d) on [-w, w]^2, by swiftsimio's SPH projection.
+def surface_density_map(position, mass, h, half_width: float, resolution: int = 256):
+    """Face-on Sigma in code units (rho0 d) on [-w, w]^2: each particle's mass spread by
+    the column of a Gaussian kernel of width h, exp(-R^2 / h^2) / (pi h^2) (GASPHER's
+    kernel integrated along z), so the map is a continuous field wherever the
+    particles are closer than about h.
 
-    Returns an (resolution, resolution) array indexed [x, y] (swiftsimio's
-    order).  The snapshot's values are code units whatever its /Units say:
-    the image is read back in the file's mass / length^2 unit.
+    Computed as the mass per pixel convolved with that Gaussian (standard deviation
+    h / sqrt(2)); mass beyond the map is dropped.  Returns an array indexed [x, y].
     """
-    import swiftsimio
-    from swiftsimio.objects import cosmo_array
-    from swiftsimio.visualisation.projection import project_gas
+    from scipy.ndimage import gaussian_filter
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # swiftsimio's notes on non-cosmological runs
-        data = swiftsimio.load(os.fspath(snapshot_path))
-        length = data.gas.coordinates.units
-        region = cosmo_array([-half_width, half_width, -half_width, half_width], units=length,
-                             comoving=True, scale_factor=1.0, scale_exponent=1)
-        image = project_gas(data, resolution=resolution, project="masses", region=region,
-                            periodic=False)
-        return image.to_value(data.gas.masses.units / length ** 2)
+    pos = vectors3(position)
+    edges = np.linspace(-half_width, half_width, resolution + 1)
+    pixel = edges[1] - edges[0]
+    grid, _, _ = np.histogram2d(pos[:, 0], pos[:, 1], bins=(edges, edges),
+                                weights=np.asarray(mass, dtype=float))
+    sigma_px = float(h) / math.sqrt(2.0) / pixel
+    return gaussian_filter(grid, sigma_px, mode="constant", truncate=4.0) / pixel ** 2
 
 
 def plot_surface_density(snap, scene, structure, path, resolution: int = 256) -> str:
-    """Face-on surface density (g/cm^2, log colour) from :func:`surface_density_map`."""
+    """Face-on surface density (g/cm^2, log colour, white where there is no gas), with
+    the critical Roche surface, the primary, the secondary and L1 marked."""
+    from matplotlib import colormaps
     from matplotlib.colors import LogNorm
 
     units = BinaryUnits.from_scene(scene)
     w = float(scene_key(scene, "boundaries", "outer_radius"))
-    sigma = surface_density_map(snap.path, w, resolution) * units.density_cgs * units.length
+    h = float(scene_key(scene, "kernel", "h"))
+    sigma = surface_density_map(snap["position"], snap["mass"], h, w, resolution) \
+        * units.density_cgs * units.length
     fig = _figure((7.5, 6.5))
     ax = fig.subplots()
     positive = sigma[sigma > 0]
-    norm = LogNorm(vmin=max(positive.max() * 1e-4, positive.min()), vmax=positive.max()) \
-        if positive.size else None
+    vmax = float(positive.max()) if positive.size else 1.0
+    norm = LogNorm(vmin=vmax * 1e-3, vmax=vmax)
+    cmap = colormaps["magma_r"].copy()
+    cmap.set_under("white")
+    cmap.set_bad("white")
     im = ax.imshow(np.where(sigma > 0, sigma, np.nan).T, origin="lower",
-                   extent=(-w, w, -w, w), norm=norm, cmap="viridis")
-    fig.colorbar(im, ax=ax, label="Sigma  [g/cm^2]")
+                   extent=(-w, w, -w, w), norm=norm, cmap=cmap)
+    fig.colorbar(im, ax=ax, label="Sigma  [g/cm^2]", extend="min")
     geometry = RocheGeometry.from_scene(scene)
     _roche_contour(ax, geometry, (-w, w), (-w, w))
-    ax.plot([geometry.l1_x], [0.0], "wx", ms=6)
+    ax.plot([0.0], [0.0], "*", color="tab:blue", ms=10, mec="k", label="primary")
+    ax.plot([geometry.l1_x], [0.0], "x", color="tab:green", ms=8, mew=2,
+            label=f"L1 (x = {geometry.l1_x:.3g})")
     ax.set_xlim(-w, w)
     ax.set_ylim(-w, w)
+    ax.set_aspect("equal")
     ax.set_xlabel("x / d")
     ax.set_ylabel("y / d")
-    ax.set_title("surface density (swiftsimio projection)\n" + _title(snap, scene), fontsize=9)
+    ax.legend(loc="lower left", fontsize=7)
+    ax.set_title(f"surface density (Gaussian column of width h = {h:g})\n"
+                 + _title(snap, scene), fontsize=9)
     fig.savefig(path, dpi=110)
     return os.fspath(path)
 

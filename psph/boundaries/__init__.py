@@ -15,7 +15,7 @@ from __future__ import annotations
 
 def build_boundary_terms(scene, terms) -> list:
     """The sink and injection terms a scene switches on (after the physics terms)."""
-    from psph.boundaries.injection import Injection
+    from psph.boundaries.injection import Injection, RateInjection
     from psph.boundaries.sinks import Sinks
 
     out = []
@@ -23,5 +23,6 @@ def build_boundary_terms(scene, terms) -> list:
     if b.accretion_radius > 0 or b.outer_radius > 0:
         out.append(Sinks(b.accretion_radius, b.outer_radius))
     if scene.injection.enabled:
-        out.append(Injection.from_scene(scene))
+        kind = RateInjection if scene.injection.mode == "rate" else Injection
+        out.append(kind.from_scene(scene))
     return out

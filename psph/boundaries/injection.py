@@ -127,6 +127,13 @@ def occupied_injectors_hinted(pos, ids, inj, radius, lo, hi, hint):
     return out
 
 
+def _thermal_u(sim, pos, u_default):
+    """The internal energy of new particles at ``pos``: the scene's injection
+    temperature, or the locally isothermal profile's."""
+    th = getattr(sim, "thermal", None)
+    return th.injected_u(pos, u_default) if th is not None else np.full(len(pos), u_default)
+
+
 class Injection(Term):
     """``[injection] enabled = true``: the L1 cone of injectors."""
 
@@ -186,15 +193,143 @@ class Injection(Term):
         k = np.flatnonzero(free)
         mine = sim.domain.owns(self.points[k])
         km = k[mine]
+        u = _thermal_u(sim, self.points[k], self.u)
         s.append({
             "position": self.points[km], "velocity": self.velocities[km],
-            "mass": np.full(km.size, self.mass), "internal_energy": np.full(km.size, self.u),
+            "mass": np.full(km.size, self.mass), "internal_energy": u[mine],
             "smoothing_length": np.full(km.size, self.h),
             "ids": base + event * self.n_injectors + km.astype(np.int64),
         })
         v2 = np.sum(self.velocities[k] ** 2, axis=1)
-        e = self.mass * (0.5 * v2 + self.u + sim.potential(self.points[k]))
+        e = self.mass * (0.5 * v2 + u + sim.potential(self.points[k]))
         c["injection_events"] = event + 1
         c["injected_count"] = int(c.get("injected_count", 0)) + nfree
         c["injected_mass"] = float(c.get("injected_mass", 0.0)) + self.mass * nfree
+        c["injected_energy"] = float(c.get("injected_energy", 0.0)) + float(e.sum())
+
+
+#: the golden angle: consecutive points of a sunflower pattern turn by it
+GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
+
+
+def gaussian_layer(n: int, width: float, turn: float) -> np.ndarray:
+    """n points (u, v) across a stream whose number density falls off as a Gaussian of
+    standard deviation ``width``: a sunflower pattern, point i at the radius that holds
+    (i + 1/2) / n of a 2D Gaussian's mass and the angle i golden angles + ``turn``.
+    The points keep apart (no close pair, unlike random draws, which GASPHER's
+    singular gradient would not survive)."""
+    i = np.arange(n) + 0.5
+    r = width * np.sqrt(-2.0 * np.log1p(-i / n))
+    phi = (np.arange(n) * GOLDEN_ANGLE + turn) % (2.0 * math.pi)
+    return np.column_stack((r * np.cos(phi), r * np.sin(phi)))
+
+
+class RateInjection(Term):
+    """``[injection] mode = "rate"``: a stream from L1 at a set mass-transfer rate.
+
+    Particle k (k = 0, 1, ...), of mass m = rho_L1 (spacing h)^3, leaves L1 at
+    t_k = (k + 1/2) m / Mdot (Mdot in code units), so the injected mass is
+    Mdot t to half a particle, with speed ``velocity`` along the stream's axis
+    (-x, turned by ``stream_angle`` in the orbital plane).  The particles come
+    in layers of n_layer: a layer is a sunflower pattern across the axis whose
+    density falls off as a Gaussian of standard deviation ``stream_width``
+    (:func:`gaussian_layer`; in 2D a line of Gaussian quantiles), turned by one
+    golden angle per layer; particle k takes point k mod n_layer of layer
+    k // n_layer and appears ``offset`` spacings downstream of L1, moved on
+    along the axis by the time since t_k.  n_layer
+    is chosen so that the layers lie as far apart along the axis as the
+    particles at the stream's centre lie across it.  Positions and ids
+    (id_base + k for the k-th particle) depend on k alone: the same on any
+    rank count, whatever the time steps; the rank whose box owns a position
+    adds that particle.
+    """
+
+    name = "injection"
+    passes = ("boundary",)
+
+    def __init__(self, mass, rate, speed, u, h, width, angle_deg, offset, m1, dim):
+        super().__init__()
+        self.mass = float(mass)
+        self.rate = float(rate)
+        self.speed = float(speed)
+        self.u = float(u)
+        self.h = float(h)
+        self.width = float(width)
+        self.offset = float(offset)
+        self.m1 = float(m1)
+        self.dim = int(dim)
+        a = math.radians(angle_deg)
+        self.axis = np.array([-math.cos(a), math.sin(a), 0.0])
+        self.normal = np.array([math.sin(a), math.cos(a), 0.0])  # in the plane, across
+        self.x_l1 = lagrange_l1(self.m1)
+        self.n_layer = self.layer_size(mass, rate, speed, width, dim)
+        self.spacing_t = self.mass / self.rate   # time between two particles
+
+    @staticmethod
+    def layer_size(mass, rate, speed, width, dim) -> int:
+        """Particles per layer: the layer spacing along the axis, speed n m / rate, equal
+        to the spacing at the layer's centre, width sqrt(2 pi / n) (3D) or width
+        sqrt(2 pi) / n (2D)."""
+        k = width * math.sqrt(2.0 * math.pi) * rate / (speed * mass) if speed > 0 else 1.0
+        n = k ** (2.0 / 3.0) if dim == 3 else math.sqrt(k)
+        return max(int(round(n)), 1)
+
+    @classmethod
+    def from_scene(cls, scene):
+        from psph.units import BinaryUnits
+
+        inj = scene.injection
+        units = BinaryUnits.from_scene(scene)
+        h = scene.kernel.h
+        spacing = inj.spacing * h
+        rate = inj.mass_rate / units.mass_rate
+        return cls(spacing ** scene.dim, rate, units.speed_code(inj.velocity),
+                   units.u_code(inj.temperature), h, inj.stream_width, inj.stream_angle,
+                   inj.offset * spacing, units.primary_mass, scene.dim)
+
+    def emitted_by(self, t: float) -> int:
+        """How many particles have left L1 by time t (t_k <= t)."""
+        return max(int(math.floor(t / self.spacing_t + 0.5)), 0)
+
+    def positions(self, first: int, stop: int, t: float) -> np.ndarray:
+        """Where particles first..stop-1 are at time t: particle k is point k mod n_layer
+        of layer k // n_layer, left L1 at t_k = (k + 1/2) m / Mdot."""
+        k = np.arange(first, stop)
+        along = self.offset + self.speed * np.maximum(t - (k + 0.5) * self.spacing_t, 0.0)
+        pts = np.array([self.x_l1, 0.0, 0.0]) + along[:, None] * self.axis
+        layer, slot = np.divmod(k, self.n_layer)
+        if self.dim == 3:
+            for L in np.unique(layer):
+                rows = layer == L
+                uv = gaussian_layer(self.n_layer, self.width, L * GOLDEN_ANGLE)[slot[rows]]
+                pts[rows] += uv[:, :1] * self.normal + uv[:, 1:] * np.array([0.0, 0.0, 1.0])
+        else:
+            from scipy.special import ndtri
+
+            q = ndtri((np.arange(self.n_layer) + 0.5) / self.n_layer) * self.width
+            pts += q[slot][:, None] * self.normal
+        return pts
+
+    def boundary(self, sim, dt_half: float) -> None:
+        """Add the particles that left L1 by the end of this step."""
+        self.count("boundary")
+        c = sim.counters
+        done = int(c.get("injected_count", 0))
+        t_now = sim.time + 2.0 * dt_half   # the drifted positions' time
+        stop = self.emitted_by(t_now)
+        if stop <= done:
+            return
+        pts = self.positions(done, stop, t_now)
+        vel = np.tile(self.speed * self.axis, (len(pts), 1))
+        u = _thermal_u(sim, pts, self.u)
+        mine = sim.domain.owns(pts)
+        ids = int(c.get("id_base", 0)) + np.arange(done, stop, dtype=np.int64)
+        sim.store.append({
+            "position": pts[mine], "velocity": vel[mine],
+            "mass": np.full(int(mine.sum()), self.mass), "internal_energy": u[mine],
+            "smoothing_length": np.full(int(mine.sum()), self.h), "ids": ids[mine]})
+        e = self.mass * (0.5 * self.speed ** 2 + u + sim.potential(pts))
+        c["injection_events"] = int(c.get("injection_events", 0)) + 1
+        c["injected_count"] = stop
+        c["injected_mass"] = float(c.get("injected_mass", 0.0)) + self.mass * len(pts)
         c["injected_energy"] = float(c.get("injected_energy", 0.0)) + float(e.sum())

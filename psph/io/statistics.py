@@ -10,7 +10,9 @@ Columns, in order (``COLUMNS``):
 - ``lx, ly, lz``: angular momentum sum m r x v about the origin of the run's frame
 - ``injected_mass, injected_energy, accreted_mass, accreted_energy, ejected_mass,
   ejected_energy``: cumulative open-system budget, from ``sim.counters``
-- ``energy_budget_error``: E - E0 - (E_in - E_out), E_out = accreted + ejected
+- ``radiated_energy``: cumulative energy the disc thermodynamics removed (locally
+  isothermal gas, cooling; psph.physics.thermal), negative where it heated
+- ``energy_budget_error``: E - E0 - (E_in - E_out), E_out = accreted + ejected + radiated
 - ``injected_count, accreted_count, ejected_count, merged_count``: cumulative
   particle counts (merged: merges done, each removing one particle)
 - ``bound``: particles whose mechanical Jacobi energy v^2/2 + Phi_eff is below
@@ -36,7 +38,7 @@ COUNTS = ("injected_count", "accreted_count", "ejected_count", "merged_count")
 COLUMNS = ("step", "time", "dt", "n", "mass", "kinetic", "thermal", "potential", "total",
            "energy_error", "energy_error_rate", "px", "py", "pz",
            "wall_px", "wall_py", "wall_pz", "momentum_error", "lx", "ly", "lz") + BUDGET + (
-           "energy_budget_error",) + COUNTS + ("bound",)
+           "energy_budget_error",) + COUNTS + ("bound", "radiated_energy")
 
 
 class StatisticsMonitor:
@@ -103,7 +105,8 @@ class StatisticsMonitor:
         c = getattr(sim, "counters", {}) or {}
         budget = {k: float(c.get(k, 0.0)) for k in BUDGET}
         e_in = budget["injected_energy"]
-        e_out = budget["accreted_energy"] + budget["ejected_energy"]
+        radiated = float(c.get("radiated_energy", 0.0))
+        e_out = budget["accreted_energy"] + budget["ejected_energy"] + radiated
         if self.e0 is None:
             self.e0 = t["total"] - e_in + e_out
         open_err = t["total"] - self.e0 - (e_in - e_out)
@@ -132,6 +135,7 @@ class StatisticsMonitor:
             "lx": lx, "ly": ly, "lz": lz, **budget, "energy_budget_error": open_err,
             **{k: int(c.get(k, 0)) for k in COUNTS},
             "bound": t["bound"] if getattr(sim, "term", None) and sim.term("gravity") else t["n"],
+            "radiated_energy": radiated,
         }
         self.rows.append(row)
         if self.path and self.rank == 0:

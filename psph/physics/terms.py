@@ -18,8 +18,10 @@ from collections import Counter
 
 #: boundary: after drift and migration (sinks, merging, injectors: may change the set)
 #: density / gradient / force: the SPH loops; external: accelerations from outside;
-#: potential: the energy monitor's potential energy; timestep: the term's dt limit
-PASSES = ("boundary", "density", "gradient", "force", "external", "potential", "timestep")
+#: potential: the energy monitor's potential energy; timestep: the term's dt limit;
+#: kick: the internal energy's update in the kicks (the disc thermodynamics)
+PASSES = ("boundary", "density", "gradient", "force", "external", "potential", "timestep",
+          "kick")
 
 
 class Term:
@@ -62,6 +64,7 @@ def build_terms(scene) -> list:
     from psph.boundaries import build_boundary_terms
     from psph.physics.gravity import BinaryGravity, PointMassGravity
     from psph.physics.merging import Merging
+    from psph.physics.thermal import Thermal
     from psph.physics.viscosity import PhysicalViscosity
 
     k = scene.kernel
@@ -81,6 +84,9 @@ def build_terms(scene) -> list:
         terms.append(BinaryGravity(_primary_mass(scene), scene.time.orbital))
     elif g.kind == "point_mass":
         terms.append(PointMassGravity(g.mass, scene.time.orbital))
+    thermal = Thermal.from_scene(scene)
+    if thermal is not None:
+        terms.append(thermal)
     if ph.merging:
         terms.append(Merging(ph.merge_distance))
     terms.extend(build_boundary_terms(scene, terms))
