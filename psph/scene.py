@@ -755,6 +755,26 @@ def _disc_checks(d: dict, source: str) -> None:
     if ph["viscosity"] == "shakura_sunyaev" and g["kind"] == "none":
         raise SceneError(f"{source}: [physics] viscosity = 'shakura_sunyaev' needs a central "
                          "mass for H = c_s / Omega_K: set [gravity] kind = 'binary' or 'point_mass'")
+    thermal = [(d["eos"]["type"] == "locally_isothermal", "[eos] type = 'locally_isothermal'"),
+               (d["cooling"]["kind"] != "none", f"[cooling] kind = {d['cooling']['kind']!r}")]
+    for on, what in thermal:
+        if on and g["kind"] == "none":
+            raise SceneError(f"{source}: {what} needs a central mass for its profile and "
+                             "Omega_K: set [gravity] kind = 'binary' or 'point_mass'")
+        if on and d["time"]["block_steps"]:
+            raise SceneError(f"{source}: {what} with [time] block_steps = true: the disc "
+                             "thermodynamics runs with one global time step; set "
+                             "time.block_steps = false")
+        for sec in ("eos", "cooling"):
+            if on and d[sec]["centre"] == "binary" and g["kind"] != "binary" \
+                    and what.startswith(f"[{sec}]"):
+                raise SceneError(f"{source}: [{sec}] centre = 'binary' needs [gravity] kind "
+                                 "= 'binary'; use centre = 'primary'")
+    if d["cooling"]["kind"] != "none" and d["eos"]["type"] != "ideal":
+        raise SceneError(f"{source}: [cooling] kind = {d['cooling']['kind']!r} with [eos] type "
+                         f"= {d['eos']['type']!r}: cooling acts on an ideal gas's internal "
+                         "energy; set eos.type = 'ideal' (or cooling.kind = 'none': the "
+                         "locally isothermal gas is cooling's beta -> 0 limit)")
     if inj["enabled"] and g["kind"] != "binary":
         raise SceneError(f"{source}: [injection] enabled = true needs [gravity] kind = 'binary' "
                          "(the injectors sit at L1)")
@@ -789,26 +809,6 @@ def _disc_checks(d: dict, source: str) -> None:
         from psph.boundaries.injection import cone_points
 
         if inj["length"] >= x_l1 - b["accretion_radius"]:
-    thermal = [(d["eos"]["type"] == "locally_isothermal", "[eos] type = 'locally_isothermal'"),
-               (d["cooling"]["kind"] != "none", f"[cooling] kind = {d['cooling']['kind']!r}")]
-    for on, what in thermal:
-        if on and g["kind"] == "none":
-            raise SceneError(f"{source}: {what} needs a central mass for its profile and "
-                             "Omega_K: set [gravity] kind = 'binary' or 'point_mass'")
-        if on and d["time"]["block_steps"]:
-            raise SceneError(f"{source}: {what} with [time] block_steps = true: the disc "
-                             "thermodynamics runs with one global time step; set "
-                             "time.block_steps = false")
-        for sec in ("eos", "cooling"):
-            if on and d[sec]["centre"] == "binary" and g["kind"] != "binary" \
-                    and what.startswith(f"[{sec}]"):
-                raise SceneError(f"{source}: [{sec}] centre = 'binary' needs [gravity] kind "
-                                 "= 'binary'; use centre = 'primary'")
-    if d["cooling"]["kind"] != "none" and d["eos"]["type"] != "ideal":
-        raise SceneError(f"{source}: [cooling] kind = {d['cooling']['kind']!r} with [eos] type "
-                         f"= {d['eos']['type']!r}: cooling acts on an ideal gas's internal "
-                         "energy; set eos.type = 'ideal' (or cooling.kind = 'none': the "
-                         "locally isothermal gas is cooling's beta -> 0 limit)")
             raise SceneError(f"{source}: [injection] length = {inj['length']!r}: must be < "
                              f"{x_l1 - b['accretion_radius']:.4g} (from L1 at x = {x_l1:.4g} to "
                              "the accretion sphere)")
