@@ -156,11 +156,15 @@ h = 0.1
 
 
 def test_yt_smooths_with_psph_kernel_support(tmp_path):
-    """One particle: yt's column density through it is psph's cubic kernel integrated in z."""
+    """One particle: yt's column density through it is psph's cubic kernel integrated in z.
+
+    Its density is 0 (no neighbours, the self term excluded): yt weighs by
+    m / rho, and to_yt hands it a positive density so that no pixel is NaN.
+    """
     h, m = 0.1, 2.0
     path = str(tmp_path / "one.h5")
     arrays = {"Coordinates": np.array([[0.5, 0.5, 0.5]]), "Velocities": np.zeros((1, 3)),
-              "Masses": np.array([m]), "Densities": np.array([m / h ** 3]),
+              "Masses": np.array([m]), "Densities": np.array([0.0]),
               "SmoothingLengths": np.array([h]), "ParticleIDs": np.array([7])}
     write_snapshot_serial(path, arrays, time=0.0, step=0, dimension=3, box_size=[1, 1, 1],
                           scene_text=SCENE_ONE)
@@ -177,6 +181,7 @@ def test_yt_smooths_with_psph_kernel_support(tmp_path):
         column = m * np.trapezoid(kernel.w(np.sqrt(R * R + z * z), h), z)
         assert sigma[100, j] == pytest.approx(column, rel=1e-2), R  # frb is indexed [y, x]
     assert sigma[100, 145] == 0.0  # R = 1.025 x 2h: outside the support
+    assert not np.isnan(sigma).any()
 
 
 def test_shock_tube_units_say_dimensionless(tube, capsys):

@@ -15,7 +15,11 @@ r = smoothing_length), psph's is h with a support of ``support`` h: the
 smoothing lengths handed to yt are ``support * h``.  The compact kernels have
 the same shape in yt (cubic, quintic, Wendland C2 and C4, 3D); the Gaussian
 and GASPHER kernels have no yt counterpart and are smoothed with yt's cubic
-spline of the same second moment (:func:`yt_kernel`).
+spline of the same second moment (:func:`yt_kernel`).  yt weighs each
+particle by m / rho, so a particle of density 0 (one without neighbours when
+the kernel's self term is excluded) is handed to yt with rho = m / H^3, H
+its yt smoothing length, the order of its own kernel's density; a density
+projection, sum m W, does not depend on it.
 """
 from __future__ import annotations
 
@@ -71,8 +75,10 @@ def to_yt(path, bbox=None):
     path : str
         A ``snapshot_NNNN.h5`` written by psph.
     bbox : (3, 2) array, optional
-        The domain in code units.  Default: the scene's box on periodic axes
-        (``/Header`` ``BoxLow`` and ``BoxSize``), elsewhere the particles'
+        The domain in code units.  Default: the scene's box (``/Header``
+        ``BoxLow`` and ``BoxSize``; a disc scene's [-0.6, 0.6]^3 about the
+        primary), on non-periodic axes widened where a particle's kernel
+        support reaches past it; in a file without ``BoxLow``, the particles'
         extent widened by the largest smoothing length handed to yt.
 
     Raises
@@ -103,7 +109,14 @@ def to_yt(path, bbox=None):
     data.update({("io", f"particle_velocity_{a}"): (vel[:, i], "code_velocity")
                  for i, a in enumerate("xyz")})
     data[("io", "particle_mass")] = (snap["mass"], "code_mass")
-    data[("io", "density")] = (snap["density"], "code_mass/code_length**3")
+    # yt's SPH smoothing weighs by m / rho: a particle without neighbours (density 0 when
+    # the kernel's self term is excluded) would make every pixel it covers NaN
+    rho = snap["density"]
+    lonely = rho <= 0
+    if lonely.any():
+        rho = rho.copy()
+        rho[lonely] = snap["mass"][lonely] / hsml[lonely] ** 3
+    data[("io", "density")] = (rho, "code_mass/code_length**3")
     data[("io", "smoothing_length")] = (hsml, "code_length")
     data[("io", "particle_index")] = (snap["ids"].astype(np.int64), "")
     if "internal_energy" in snap.fields:
@@ -114,9 +127,10 @@ def to_yt(path, bbox=None):
     if bbox is None:
         low = np.min(pos, axis=0) - hsml.max()
         high = np.max(pos, axis=0) + hsml.max()
-        if snap.box_low is not None:
-            for i in np.flatnonzero(periodic):
-                low[i], high[i] = snap.box_low[i], snap.box_low[i] + snap.box_size[i]
+        if snap.box_low is not None:  # the scene's box, widened to the particles' supports
+            box_low, box_high = snap.box_low, snap.box_low + snap.box_size
+            low = np.where(periodic, box_low, np.minimum(low, box_low))
+            high = np.where(periodic, box_high, np.maximum(high, box_high))
         bbox = np.column_stack([low, high])
     length, mass, time = units["length"], units["mass"], units["time"]
     ds = yt.load_particles(
