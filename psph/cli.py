@@ -437,6 +437,16 @@ def _communicator(args):
     return MPI.COMM_WORLD
 
 
+def _numba_cached() -> bool:
+    """Whether the big loops' compiled code is in Numba's cache (psph/physics/__pycache__)."""
+    import glob
+
+    import psph.physics
+
+    here = os.path.dirname(psph.physics.__file__)
+    return bool(glob.glob(os.path.join(here, "__pycache__", "hydro.hydro_forces_kept*.nbi")))
+
+
 def _run(args) -> int:
     from psph.run import run_scene
     from psph.scene import load_scene
@@ -459,6 +469,10 @@ def _run(args) -> int:
         from psph.units import describe_units
         if describe_units(scene):
             print(describe_units(scene), file=sys.stderr)
+        if not _numba_cached():
+            print("psph: first run on this machine: Numba compiles the particle loops "
+                  "(2-4 minutes on 2 cores, no progress line meanwhile); later runs load "
+                  "them from the cache", file=sys.stderr)
     summary = run_scene(scene, out, steps=args.steps, end_time=args.end_time,
                         progress=_progress(args), overwrite=args.overwrite, domain=domain)
     if rank == 0:

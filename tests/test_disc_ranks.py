@@ -47,9 +47,16 @@ BUSY = ["--set", "boundaries.accretion_radius=0.35", "--set", "boundaries.outer_
         "--set", "physics.merge_distance=0.6", "--set", "injection.h_min=0.5"]
 
 
+#: the cooled disc with beta cooling instead of the locally isothermal gas (both run the
+#: thermal term's kicks; the rate injector adds the particles)
+BETA = ["--set", "eos.type=ideal", "--set", "cooling.kind=beta", "--set", "cooling.beta=0.2"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("scene, steps, extra", [("disc_inviscid", 200, []),
-                                                 ("disc_viscous", 200, BUSY)])
+                                                 ("disc_viscous", 200, BUSY),
+                                                 ("disc_cooled", 200, []),
+                                                 ("disc_cooled", 200, BETA)])
 def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps, extra):
     base = ["run", f"jobs/{scene}.toml", "--preset", "quick", "--steps", str(steps),
             "--overwrite", *extra]
@@ -63,8 +70,11 @@ def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps, e
     ref = last_snapshot(ref_dir)
     stats = read_statistics(ref_dir / "statistics.csv")
     # the run creates particles and has a disc forming
-    assert ref[0].step == steps and stats["injected_count"][-1] > 16
-    if extra:
+    assert ref[0].step == steps and stats["injected_count"][-1] > (10 if scene == "disc_cooled" else 16)
+    if scene == "disc_cooled":
+        # the thermodynamics removed (or added) energy
+        assert stats["radiated_energy"][-1] != 0.0
+    if extra is BUSY:
         # injection, accretion, ejection and merging all happened
         for k in ("accreted_count", "ejected_count", "merged_count"):
             assert stats[k][-1] > 0, k

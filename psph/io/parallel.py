@@ -71,7 +71,10 @@ def write_snapshot_parallel(comm, path, arrays: dict, method: str = "auto", **he
         with h5py.File(tmp, "w", driver="mpio", comm=comm) as f:
             write_header(f, n_total=n_total, **header)
             dsets = create_datasets(f, n_total, dtypes)
-            for name in sorted(arrays):  # same order on every rank: collective calls pair up
+            # same order on every rank: collective calls pair up; no particle anywhere (a
+            # disc that fills from L1 at t = 0): empty datasets, no write (HDF5 refuses
+            # a collective write into a dataset of no storage)
+            for name in sorted(arrays) if n_total else ():
                 _write_collective(dsets[name], arrays[name], offset)
     else:
         token = np.zeros(1, dtype=np.int64)

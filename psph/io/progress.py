@@ -18,6 +18,7 @@ class Progress:
         self.last_draw = -1e9
         self.every = 0.25 if self.tty else every_s
         self.steps0 = None
+        self.f0 = 0.0
 
     def fraction(self, t, step) -> float:
         f = (t - self.t_start) / (self.t_end - self.t_start) if self.t_end > self.t_start else 1.0
@@ -28,16 +29,19 @@ class Progress:
     def update(self, t, step, extra="", force=False):
         if not self.enabled:
             return
-        if self.steps0 is None:
-            self.steps0 = step
         now = time.perf_counter()
+        if self.steps0 is None:
+            # rates and ETA from the first update on: the set-up (and a first run's
+            # compilation) before it would make the first ETA hours long
+            self.steps0, self.wall0, self.f0 = step, now, self.fraction(t, step)
         if not force and now - self.last_draw < self.every:
             return
         self.last_draw = now
         el = now - self.wall0
         f = self.fraction(t, step)
         rate = (step - self.steps0) / el if el > 0 else 0.0
-        eta = el * (1 - f) / f if f > 0 else float("inf")
+        done = f - self.f0
+        eta = el * (1 - f) / done if done > 0 else float("inf")
         bar = "#" * int(24 * f) + "-" * (24 - int(24 * f))
         line = (f"t = {t:.5g}/{self.t_end:.5g} [{bar}] {100 * f:5.1f}% | step {step} | "
                 f"{rate:.0f} steps/s | ETA {_hms(eta)}{(' | ' + extra) if extra else ''}")
