@@ -295,3 +295,61 @@ def test_disc_run_without_disc_statistics_columns(tmp_path, capsys):
     assert main(["report", run_dir]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "injected_count" in err
+
+
+def test_circularity_of_circular_and_infalling_orbits(disc_run):
+    from psph.analysis.disc import circularity
+
+    rng = np.random.default_rng(5)
+    pos, vel, _ = _disc_particles(rng)
+    circ = circularity(pos, vel)
+    # the placed disc is on circular orbits (v_r = 0): 0 to round-off
+    assert circ["n"] > 0 and circ["median"] < 1e-12
+    # the same particles falling in at their circular speed: |v_r| / v_phi = 1
+    r = np.hypot(pos[:, 0], pos[:, 1])
+    j = inertial_angular_momentum(pos, vel)
+    v_phi = j / r
+    fall = vel - v_phi[:, None] * np.column_stack([pos[:, 0], pos[:, 1], 0 * r]) / r[:, None]
+    assert circularity(pos, fall)["median"] == pytest.approx(1.0, rel=1e-12)
+
+
+def test_energy_budget_per_channel_closes():
+    from psph.analysis.disc import energy_budget
+
+    stats = {"total": [-1.0, -3.0], "mass": [1.0, 2.0], "energy_error": [0.0, 0.25],
+             "injected_mass": [0.0, 3.0], "injected_energy": [0.0, -6.0],
+             "accreted_mass": [0.0, 1.5], "accreted_energy": [0.0, -15.0],
+             "ejected_mass": [0.0, 0.5], "ejected_energy": [0.0, 0.5],
+             "radiated_energy": [0.0, 10.0]}
+    b = energy_budget(stats)
+    assert b["injected"]["specific"] == -2.0 and b["accreted"]["specific"] == -10.0
+    assert b["present"] == {"mass": 2.0, "energy": -3.0, "specific": -1.5}
+    # E - E0 - (E_in - E_acc - E_ej - E_rad) = -3 + 1 - (-6 + 15 - 0.5 - 10) = -0.5
+    assert b["closure"] == pytest.approx(-0.5, abs=1e-15)
+    assert b["closure_relative"] == pytest.approx(-0.5 / 7.0, abs=1e-15)
+    assert b["energy_error"] == 0.25
+
+
+def test_report_says_too_few_particles_instead_of_nan(disc_run):
+    run_dir, _ = disc_run
+    rep = disc_report(run_dir)
+    for name in ("j", "temperature"):
+        rep["profiles"][name]["fit"].update(n_bins=1, slope=float("nan"))
+    text = format_disc_report(rep)
+    assert text.count("too few particles: 1 bin(s) of 10 or more") == 2
+    assert "nan" not in text.split("rates")[0]
+
+
+def test_surface_density_map_holds_the_mass_and_the_kernel_column():
+    from psph.analysis.disc_plots import surface_density_map
+
+    h, w, n = 0.02, 0.6, 480
+    pixel = 2 * w / n
+    one = surface_density_map(np.array([[0.0, 0.0, 0.1]]), np.array([2.0]), h, w, n)
+    # the peak of the Gaussian column exp(-R^2/h^2) / (pi h^2), sampled on the pixel grid
+    assert one.sum() * pixel ** 2 == pytest.approx(2.0, rel=1e-9)
+    assert one.max() == pytest.approx(2.0 / (math.pi * h * h), rel=0.05)
+    rng = np.random.default_rng(2)
+    pos = rng.uniform(-0.4, 0.4, (300, 3))
+    many = surface_density_map(pos, np.full(300, 0.5), h, w, n)
+    assert many.sum() * pixel ** 2 == pytest.approx(150.0, rel=1e-9)

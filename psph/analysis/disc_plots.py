@@ -260,9 +260,7 @@ def plot_surface_density(snap, scene, structure, path, resolution: int = 256) ->
     positive = sigma[sigma > 0]
     vmax = float(positive.max()) if positive.size else 1.0
     norm = LogNorm(vmin=vmax * 1e-3, vmax=vmax)
-    cmap = colormaps["magma_r"].copy()
-    cmap.set_under("white")
-    cmap.set_bad("white")
+    cmap = colormaps["magma_r"].with_extremes(under="white", bad="white")
     im = ax.imshow(np.where(sigma > 0, sigma, np.nan).T, origin="lower",
                    extent=(-w, w, -w, w), norm=norm, cmap=cmap)
     fig.colorbar(im, ax=ax, label="Sigma  [g/cm^2]", extend="min")
