@@ -186,12 +186,13 @@ COLLAPSE_FIX = {
 }
 
 
-def timestep_collapse(sim, dt: float) -> str:
+def timestep_collapse(sim, dt: float, head: str = "", tail: str = "") -> str:
     """The diagnostic of a time step below ``[time] dt_min``: which particle, where, which criterion.
 
     Called by every rank after the global time-step minimum (the same ``dt``
     everywhere), so the ranks may gather the limiting particle's description
-    and all raise the same message.
+    and all raise the same message.  ``head`` replaces the opening (the time
+    step and why it is refused), ``tail`` follows the fix.
     """
     s = sim.store
     best = (math.inf, "", -1, [], "")
@@ -215,14 +216,15 @@ def timestep_collapse(sim, dt: float) -> str:
     else:
         rank = 0
     value, name, pid, pos, detail = best[:5]
-    head = (f"time step {dt:.3g} below [time] dt_min = {sim.physics.dt_min:g} after step "
-            f"{sim.step_count} (t = {sim.time:.6g})")
+    dt_min = not head
+    head = head or (f"time step {dt:.3g} below [time] dt_min = {sim.physics.dt_min:g} after "
+                    f"step {sim.step_count} (t = {sim.time:.6g})")
     if not name:
-        return f"{head}: no particle limit explains it; check [time] dt_max"
+        return f"{head}: no particle limit explains it; check [time] dt_max{tail}"
     where = f" on rank {rank}" if rank else ""
     return (f"{head}: the {name} limit of particle id {pid} at {_fmt(np.array(pos))}{where} "
-            f"({detail}) gives {value:.3g}; {COLLAPSE_FIX.get(name, 'check the scene')}, or "
-            "lower [time] dt_min")
+            f"({detail}) gives {value:.3g}; {COLLAPSE_FIX.get(name, 'check the scene')}"
+            + (", or lower [time] dt_min" if dt_min else "") + tail)
 
 
 def _particle_detail(sim, criterion: str, i: int) -> str:
@@ -236,3 +238,219 @@ def _particle_detail(sim, criterion: str, i: int) -> str:
     if criterion == "energy":
         return f"u = {s['internal_energy'][i]:.3g}, du/dt = {s['du_dt'][i]:.3g}"
     return h
+
+
+def timestep_failure(sim, dt: float) -> str:
+    """The diagnostic of a global time step that is zero, NaN or inf (``next_dt``).
+
+    Infinite: nothing limits it (no sound speed, no force): ``[time] dt_max``
+    is the fix.  Zero or NaN: a particle's limit underflowed or is not a number,
+    which only a state that ran away gives (a runaway acceleration or signal
+    speed); the particle and its criterion are named as for ``[time] dt_min``.
+    Called by every rank after the global minimum (the same ``dt`` everywhere).
+    """
+    if dt == math.inf:
+        return (f"time step {dt} at t = {sim.time}: nothing limits it (no sound speed and no "
+                "force); set [time] dt_max")
+    return timestep_collapse(sim, dt, head=(
+        f"time step {dt:.3g} after step {sim.step_count} (t = {sim.time:.6g}): the state has "
+        "run away (a time step that small is no physical flow)"), tail=(
+        "; the divergence guard ([guard] growth, energy_error) stops such a run earlier "
+        "unless it is off"))
+
+
+# -- the divergence guard ----------------------------------------------------
+#: the contribution -> what to change when it runs away
+RUNAWAY_FIX = {
+    "flebbe": "the Flebbe shear stress is unstable at close pairs with a singular kernel "
+              "gradient: set physics.viscosity_form = 'direct', or a kernel with a bounded "
+              "gradient (kernel.scheme = 'sph'), or lower physics.nu",
+    "direct": "lower physics.nu (or alpha_ss), raise kernel.h or lower [time] viscous",
+    "hydro": "lower [time] courant and force, raise artificial viscosity alpha or kernel.h, "
+             "or check the initial conditions (a jump beyond the resolution)",
+    "gravity": "raise [boundaries] accretion_radius, or set [time] orbital (e.g. 0.05) so "
+               "that close orbits are resolved",
+}
+
+#: the contribution -> its name in the diagnostic
+RUNAWAY_NAME = {"flebbe": "the physical viscosity (Flebbe stress, viscosity_form 'flebbe')",
+                "direct": "the physical viscosity (viscosity_form 'direct')",
+                "hydro": "hydro (pressure and artificial viscosity)",
+                "gravity": "gravity"}
+
+
+class DivergenceGuard:
+    """Stop a run whose state runs away, before it spends its allocation (``[guard]``).
+
+    After every step the loop reduces, with the flags it already agrees on, four
+    global numbers: the largest acceleration |a| of a moving particle, the
+    largest specific energy u + v^2/2, the largest signal speed and the smallest
+    h (:meth:`local`).  The run stops when
+
+    * the largest |a| exceeds ``growth`` times its reference of any of the last
+      ``window`` steps, the reference being max(|a|_max, v_sig,max^2 / h_min)
+      then (so that a gas at rest, |a| ~ 0, is no reference), or
+    * the largest u + v^2/2 exceeds ``growth`` times max(that, v_sig,max^2) of
+      any of the last ``window`` steps, or
+    * the monitor's energy error, at its cadence, exceeds ``energy_error`` in
+      magnitude.
+
+    A diverging run grows its accelerations by a factor of 10 per step (the
+    GASPHER ring with the Flebbe stress); a physical flow changes them little
+    within a step, since the time step follows them.  ``growth = 0`` and
+    ``energy_error = 0`` turn the checks off.
+
+    The diagnostic names the particle with the largest |a| (or u + v^2/2), its
+    position, neighbour count and rank, and which contribution to its
+    acceleration is the largest: gravity (the external terms, evaluated at
+    its position), the physical viscosity (recorded in each force evaluation:
+    :meth:`install`) or hydro (the rest: pressure and artificial viscosity).
+    """
+
+    def __init__(self, growth: float, window: int, energy_error: float):
+        from collections import deque
+
+        self.growth = float(growth)
+        self.window = int(window)
+        self.energy_error = float(energy_error)
+        self.history = deque(maxlen=max(self.window, 1))
+        self.viscous = None     # the viscous acceleration of the last force evaluation
+        self.form = ""
+
+    @classmethod
+    def for_sim(cls, sim) -> "DivergenceGuard":
+        g = sim.scene.guard
+        guard = cls(g.growth, g.window, g.energy_error)
+        guard.install(sim)
+        return guard
+
+    def install(self, sim) -> None:
+        """Record the physical viscosity's acceleration in each force evaluation (store order).
+
+        Costs two copies of the acceleration array per force evaluation, only in
+        scenes with a physical viscosity, and only while the growth check is on.
+        """
+        visc = sim.term("viscosity")
+        if visc is None or self.growth <= 0:
+            return
+        self.form = getattr(visc, "form", "")
+        force = visc.force
+
+        def recorded(store, ctx, ghosts, acc, du_dt):
+            before = acc.copy()
+            force(store, ctx, ghosts, acc, du_dt)
+            self.viscous = acc - before
+
+        visc.force = recorded
+
+    # -- the per-step numbers --------------------------------------------------
+    NUMBERS = 4
+
+    def local(self, sim) -> np.ndarray:
+        """This rank's [max |a|, max u + v^2/2, max v_sig, -min h] (owned, moving particles)."""
+        s = sim.store
+        if s.n == 0 or self.growth <= 0:
+            return np.array([0.0, 0.0, 0.0, -math.inf])
+        moving = ~s["fixed"]
+        if not moving.any():
+            return np.array([0.0, 0.0, 0.0, -math.inf])
+        a2 = np.einsum("ij,ij->i", s["acceleration"], s["acceleration"])[moving]
+        v = s["velocity"][moving]
+        e = s["internal_energy"][moving] + 0.5 * np.einsum("ij,ij->i", v, v)
+        return np.array([math.sqrt(float(a2.max())), float(e.max()),
+                         float(s["signal_speed"][moving].max()),
+                         -float(s["smoothing_length"][moving].min())])
+
+    def remember(self, values) -> None:
+        """Keep the step's references (the global values of :meth:`local`)."""
+        amax, emax, vsig, neg_h = (float(x) for x in values)
+        hmin = -neg_h
+        floor = vsig * vsig
+        a_floor = floor / hmin if math.isfinite(hmin) and hmin > 0 else 0.0
+        self.history.append((max(amax, a_floor), max(emax, floor)))
+
+    def runaway(self, values) -> str:
+        """"acceleration" or "energy" when the global values grew past ``growth``, else ""."""
+        if self.growth <= 0 or not self.history:
+            return ""
+        amax, emax = float(values[0]), float(values[1])
+        a_ref = min(h[0] for h in self.history)
+        e_ref = min(h[1] for h in self.history)
+        if a_ref > 0 and amax > self.growth * a_ref:
+            self.found = ("acceleration", amax, a_ref)
+            return "acceleration"
+        if e_ref > 0 and emax > self.growth * e_ref:
+            self.found = ("energy", emax, e_ref)
+            return "energy"
+        return ""
+
+    def energy_runaway(self, row) -> bool:
+        err = row.get("energy_error", 0.0) if row else 0.0
+        return self.energy_error > 0 and math.isfinite(err) and abs(err) > self.energy_error
+
+    # -- the diagnostic ----------------------------------------------------------
+    def diagnose(self, sim, what: str, row=None) -> str:
+        """The one-line diagnostic; every rank calls it (it gathers the particle's description)."""
+        s = sim.store
+        rank = getattr(sim.domain, "rank", 0)
+        by = "energy" if what != "acceleration" else "acceleration"
+        best = (-math.inf, "", "", "hydro")
+        if s.n and (~s["fixed"]).any():
+            moving = np.flatnonzero(~s["fixed"])
+            if by == "acceleration":
+                key = np.einsum("ij,ij->i", s["acceleration"], s["acceleration"])[moving]
+            else:
+                v = s["velocity"][moving]
+                key = s["internal_energy"][moving] + 0.5 * np.einsum("ij,ij->i", v, v)
+            i = int(moving[int(np.argmax(key))])
+            best = (float(key.max()),) + self._particle(sim, i, rank)
+        comm = getattr(sim.domain, "comm", None)
+        if comm is not None and comm.Get_size() > 1:
+            best = max(comm.allgather(best), key=lambda b: b[0])
+        _, where, parts, culprit = best
+        if what == "acceleration":
+            _, now, ref = self.found
+            head = (f"divergence: the largest acceleration grew to {now:.3g}, {now / ref:.3g} "
+                    f"times its value of the last {len(self.history)} step(s) ({ref:.3g}; more "
+                    f"than [guard] growth = {self.growth:g})")
+        elif what == "energy":
+            _, now, ref = self.found
+            head = (f"divergence: the largest specific energy u + v^2/2 grew to {now:.3g}, "
+                    f"{now / ref:.3g} times its value of the last {len(self.history)} step(s) "
+                    f"({ref:.3g}; more than [guard] growth = {self.growth:g})")
+        else:
+            head = (f"divergence: the energy error {row['energy_error']:.3g} exceeds [guard] "
+                    f"energy_error = {self.energy_error:g}")
+        return (f"{head} after step {sim.step_count} (t = {sim.time:.6g}) at {where}; {parts}: "
+                f"{RUNAWAY_NAME.get(culprit, f'the physical viscosity ({culprit!r} form)')} "
+                f"ran away; {RUNAWAY_FIX.get(culprit, RUNAWAY_FIX['direct'])}; if the growth is "
+                "physical, raise [guard] growth or energy_error (0 turns a check off)")
+
+    def _particle(self, sim, i: int, rank: int):
+        """(where, contributions, culprit) of owned row ``i``."""
+        s = sim.store
+        a = np.array(s["acceleration"][i], dtype=float)
+        gravity = np.zeros(3)
+        for t in sim.terms:
+            if "external" in getattr(t, "passes", ()):
+                g = np.zeros((1, 3))
+                t.external(sim, s["position"][i:i + 1].copy(), g)
+                t.calls["external"] -= 1  # a diagnostic, not a pass of the step
+                gravity += g[0]
+        viscous = np.zeros(3)
+        if self.viscous is not None and len(self.viscous) == s.n:
+            viscous = self.viscous[i]
+        parts = {"hydro": a - gravity - viscous, "gravity": gravity}
+        if self.form:
+            parts[self.form] = viscous
+        mags = {k: float(np.linalg.norm(v)) for k, v in parts.items()}
+        culprit = max(mags, key=mags.get)
+        on = f" on rank {rank}" if rank else ""
+        v = s["velocity"][i, : sim.dim]
+        where = (f"particle id {int(s['ids'][i])} at {_fmt(s['position'][i, : sim.dim])}{on} "
+                 f"(h = {s['smoothing_length'][i]:.3g}, {int(s['neighbours'][i])} neighbours, "
+                 f"|v| = {float(np.linalg.norm(v)):.3g}, u = {s['internal_energy'][i]:.3g})")
+        text = f"|a| = {float(np.linalg.norm(a)):.3g}, of which " + ", ".join(
+            f"{k if k in ('hydro', 'gravity') else 'viscosity'} {mags[k]:.3g}" for k in mags
+            if k != "gravity" or mags[k] > 0)
+        return where, text, culprit

@@ -19,6 +19,7 @@ started from, when every rank can take part in writing it (docs/stability.md).
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -29,11 +30,12 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from psph.guards import (InjectedFailure, every_rank_arrives, failure_wait_seconds,
-                         non_finite_state, unreachable_end)
+from psph.guards import (DivergenceGuard, InjectedFailure, every_rank_arrives,
+                         failure_wait_seconds, non_finite_state, unreachable_end)
 from psph.density_check import FILENAME as DENSITY_FILE, initial_density_check, not_checked_line
 from psph.io.checkpoint import (CheckpointError, CheckpointWriter, StateCopy, list_checkpoints,
                                 newest_valid_checkpoint, read_checkpoint)
+from psph.io.errors import WriteFailed
 from psph.io.output import SnapshotWriter
 from psph.io.progress import Progress
 from psph.io.statistics import StatisticsMonitor
@@ -166,11 +168,32 @@ def run_scene(scene, out_dir: str, steps: int | None = None, end_time: float | N
                               scene.scene.statistics_every, rank)
     ckpt = CheckpointWriter.for_scene(scene, out_dir, rank)
     _mark_finished(out_dir, rank, None)
-    snaps.write(sim)
-    stats.record(sim)
-    summary = _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
+    with _full_disk(out_dir, ckpt):
+        snaps.write(sim)
+        stats.record(sim)
+        summary = _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
     summary.density = density
     return summary
+
+
+@contextlib.contextmanager
+def _full_disk(out_dir, ckpt):
+    """A writer's :class:`psph.io.errors.WriteFailed` as one line that says how to go on.
+
+    The writer has removed its temporary file and left the earlier files as
+    they were; this adds the checkpoint a resume continues from.
+    """
+    try:
+        yield
+    except WriteFailed as exc:
+        done = [p for p in list_checkpoints(ckpt.dir) if os.path.exists(p + ".sha256")]
+        how = (f"free space (or move the run directory), then continue from {done[-1]} with "
+               f"`psph resume {out_dir}`" if done else
+               "no checkpoint was written yet: free space, then start again with "
+               "`psph run ... --overwrite`")
+        err = OutputError(f"{exc.strerror}; the earlier files are intact: {how}")
+        err.on_every_rank = getattr(exc, "on_every_rank", False)
+        raise err from None
 
 
 def _check_initial_density(sim, out_dir, rank, stream) -> str:
@@ -296,7 +319,8 @@ def resume_run(target: str, steps: int | None = None, end_time: float | None = N
               file=stream)
         for line in changes:
             print(f"psph: resume changes {line}", file=stream)
-    summary = _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
+    with _full_disk(out_dir, ckpt):
+        summary = _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream)
     density = os.path.join(out_dir, DENSITY_FILE)
     if os.path.isfile(density):
         # the check of the run's start; a resumed run has no start of its own
@@ -354,11 +378,16 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
     comm = getattr(sim.domain, "comm", None)
     # ranks agree on a failure over a communicator of their own (docs/stability.md)
     fail_comm = comm.Dup() if comm is not None and comm.Get_size() > 1 else None
+    guard = DivergenceGuard.for_sim(sim)
     bad = non_finite_state(sim, rank)
-    if sim.domain.sum(np.array([float(bool(bad))]))[0] > 0:
+    # global maxima in one reduction (each negated into a minimum): the NaN flag and the
+    # divergence guard's references of the state the run starts from
+    start = -sim.domain.min_each(-np.concatenate(([float(bool(bad))], guard.local(sim))))
+    if start[0] > 0:
         err = _agreed_error(fail_comm, bad)
         err.args = (f"the state the run starts from is not finite: {err}",)
         raise err
+    guard.remember(start[1:])
     step_seconds = 0.0
     with _StopRequest() as stop:
         while sim.time < t_end * (1 - 1e-12) and (steps is None or sim.step_count < steps):
@@ -375,15 +404,25 @@ def _advance(sim, out_dir, t_end, steps, snaps, stats, ckpt, progress, stream) -
                 os.kill(os.getpid(), signal.SIGUSR1)
             fail.after_step(sim)
             bad = non_finite_state(sim, rank)
-            # one reduction: did any rank get a signal, is any rank's wall clock due,
-            # does any rank hold a NaN or an inf (the time-step minimum would drop it)
-            flags = sim.domain.sum(np.array([float(stop.signum > 0), float(ckpt.hours_due()),
-                                             float(bool(bad))]))
+            # one reduction (global maxima, negated into a minimum): did any rank get a
+            # signal, is any rank's wall clock due, does any rank hold a NaN or an inf (the
+            # time-step minimum would drop it), and the divergence guard's maxima
+            flags = -sim.domain.min_each(-np.concatenate((
+                [float(stop.signum > 0), float(ckpt.hours_due()), float(bool(bad))],
+                guard.local(sim))))
             if flags[2] > 0:
                 _stop_after_failure(bad, good, ckpt, t_end, out_dir, fail_comm, 0.0,
                                     everyone_here=True)
+            runaway = guard.runaway(flags[3:])
+            if runaway:
+                _stop_after_failure(guard.diagnose(sim, runaway), good, ckpt, t_end, out_dir,
+                                    fail_comm, 0.0, everyone_here=True)
+            guard.remember(flags[3:])
             if stats.due(sim):
                 row = stats.record(sim)
+                if guard.energy_runaway(row):  # the row is global: every rank agrees
+                    _stop_after_failure(guard.diagnose(sim, "energy_error", row), good, ckpt,
+                                        t_end, out_dir, fail_comm, 0.0, everyone_here=True)
             if sim.synchronised and snaps.due(sim) and sim.time < t_end * (1 - 1e-12):
                 _write_snapshot(snaps, sim, fail)
             if flags[0] > 0 or flags[1] > 0 or ckpt.due(sim):

@@ -821,8 +821,9 @@ class Simulation:
                 dt = min(dt, t.timestep(s))
         dt = self.domain.min(dt)
         if not math.isfinite(dt) or dt <= 0:
-            raise SimulationError(f"time step {dt} at t = {self.time}: nothing limits it "
-                                  "(no sound speed and no force); set [time] dt_max")
+            # inf: nothing limits it; 0 or NaN: a state that ran away (named as for dt_min)
+            from psph.guards import timestep_failure
+            raise SimulationError(timestep_failure(self, dt))
         if dt < ph.dt_min:
             from psph.guards import timestep_collapse
             raise SimulationError(timestep_collapse(self, dt))
