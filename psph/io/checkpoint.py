@@ -241,41 +241,72 @@ def write_checkpoint(path: str, sim, handlers: dict | None = None, end_time=None
 
     if method == "auto":
         method = "mpio" if h5py.get_config().mpi else "turns"
+    from psph.io.errors import check_space, hdf5_image, remove_quietly, write_failed, \
+        write_file_bytes
+
+    needed = n_total * sum(store.active(k).itemsize * int(np.prod(store.active(k).shape[1:]))
+                           for k in names)
     if comm is None:
-        with h5py.File(tmp, "w") as f:
+        # made in memory, then written: a full disk is one WriteFailed, no temporary file
+        def build(f):
             create(f)
+            if os.environ.get("PSPH_TEST_PAUSE"):  # tests: a half-written file on disk
+                f.flush()
+                with open(tmp, "wb") as part:
+                    part.write(f.id.get_file_image())
             _test_pause("checkpoint")
             fill(f)
-    elif method == "mpio":
-        from psph.io.parallel import _write_collective
 
-        with h5py.File(tmp, "w", driver="mpio", comm=comm) as f:
+        write_file_bytes(tmp, hdf5_image(build), path)
+    else:
+        check_space(comm, path, needed)
+    f = None
+    try:  # a shared file: on a failure half-way no temporary file is left, one line
+        if comm is None:
+            pass
+        elif method == "mpio":
+            from psph.io.parallel import _write_collective
+
+            f = h5py.File(tmp, "w", driver="mpio", comm=comm)
             create(f)
             for name in names:  # the same order on every rank: the collective calls pair up
                 _write_collective(f["Particles"][name], store.active(name), offset)
-    else:
-        # no parallel HDF5: rank 0 lays the file out, then ranks write their rows in turn
-        if rank == 0:
-            with h5py.File(tmp, "w") as f:
+            f.close()
+        else:
+            # no parallel HDF5: rank 0 lays the file out, then ranks write their rows in turn
+            if rank == 0:
+                f = h5py.File(tmp, "w")
                 create(f)
-        for r in range(nranks):
-            comm.Barrier()
-            if r == rank:
-                with h5py.File(tmp, "r+") as f:
+                f.close()
+            for r in range(nranks):
+                comm.Barrier()
+                if r == rank:
+                    f = h5py.File(tmp, "r+")
                     fill(f)
-        comm.Barrier()
+                    f.close()
+            comm.Barrier()
+    except (OSError, RuntimeError) as exc:
+        from psph.io.parallel import failed_collective_write
+
+        raise failed_collective_write(f, tmp, path, exc, needed, method) from None
     if rank == 0:
-        _fsync_path(tmp)
-        os.replace(tmp, path)
-        _fsync_path(os.path.dirname(os.path.abspath(path)))
-        digest = file_sha256(path)
         side = path + ".sha256"
-        with open(side + ".tmp", "w") as f:
-            f.write(f"{digest}  {os.path.basename(path)}\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(side + ".tmp", side)
-        _fsync_path(os.path.dirname(os.path.abspath(path)))
+        try:
+            _fsync_path(tmp)
+            os.replace(tmp, path)
+            _fsync_path(os.path.dirname(os.path.abspath(path)))
+            digest = file_sha256(path)
+            with open(side + ".tmp", "w") as f:
+                f.write(f"{digest}  {os.path.basename(path)}\n")
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(side + ".tmp", side)
+            _fsync_path(os.path.dirname(os.path.abspath(path)))
+        except OSError as exc:
+            # without its checksum the new file is no checkpoint: remove it, keep the older
+            for p in (tmp, side + ".tmp", path):
+                remove_quietly(p)
+            raise write_failed(path, exc, needed) from None
     if comm is not None:
         comm.Barrier()
     return path

@@ -67,8 +67,15 @@ def write_snapshot_parallel(comm, path, arrays: dict, method: str = "auto", **he
     n_total = int(counts.sum())
     dtypes = {k: (v.dtype, v.shape[1] if v.ndim > 1 else 1) for k, v in arrays.items()}
     tmp = f"{path}.tmp-mpi"
-    if method == "mpio":
-        with h5py.File(tmp, "w", driver="mpio", comm=comm) as f:
+    needed = n_total * sum(v.itemsize * (v.shape[1] if v.ndim > 1 else 1)
+                           for v in arrays.values())
+    from psph.io.errors import check_space
+
+    check_space(comm, path, needed)  # every rank refuses a write that cannot fit, together
+    f = None
+    try:  # on a failure half-way: no temporary file left, one line
+        if method == "mpio":
+            f = h5py.File(tmp, "w", driver="mpio", comm=comm)
             write_header(f, n_total=n_total, **header)
             dsets = create_datasets(f, n_total, dtypes)
             # same order on every rank: collective calls pair up; no particle anywhere (a
@@ -76,11 +83,12 @@ def write_snapshot_parallel(comm, path, arrays: dict, method: str = "auto", **he
             # a collective write into a dataset of no storage)
             for name in sorted(arrays) if n_total else ():
                 _write_collective(dsets[name], arrays[name], offset)
-    else:
-        token = np.zeros(1, dtype=np.int64)
-        if rank > 0:
-            comm.Recv(token, source=rank - 1, tag=77)
-        with h5py.File(tmp, "w" if rank == 0 else "r+") as f:
+            f.close()
+        else:
+            token = np.zeros(1, dtype=np.int64)
+            if rank > 0:
+                comm.Recv(token, source=rank - 1, tag=77)
+            f = h5py.File(tmp, "w" if rank == 0 else "r+")
             if rank == 0:
                 write_header(f, n_total=n_total, **header)
                 dsets = create_datasets(f, n_total, dtypes)
@@ -89,13 +97,45 @@ def write_snapshot_parallel(comm, path, arrays: dict, method: str = "auto", **he
             for name in sorted(arrays):
                 if n_local:
                     dsets[name][offset:offset + n_local] = arrays[name]
-        if rank + 1 < size:
-            comm.Send(token, dest=rank + 1, tag=77)
+            f.close()
+            if rank + 1 < size:
+                comm.Send(token, dest=rank + 1, tag=77)
+    except (OSError, RuntimeError) as exc:
+        raise failed_collective_write(f, tmp, path, exc, needed, method) from None
     comm.Barrier()
     if rank == 0:
         os.replace(tmp, path)
     comm.Barrier()
     return method
+
+
+#: files whose collective write failed, kept open until the job ends (see below)
+_ABANDONED = []
+
+
+def failed_collective_write(f, tmp, path, exc, needed, method):
+    """The error of a rank whose part of a shared-file write failed (a full disk).
+
+    The temporary file is removed by this rank (the others may be waiting in a
+    collective call of the write and never get there).  An ``mpio`` file is not
+    closed: its close is collective while the ranks whose part succeeded are in
+    another call, so it would hang, and HDF5 would flush it again (the flush is
+    what failed).  It stays open until ``psph`` ends every rank (MPI_Abort, which
+    it does on any error under MPI).  A ``turns`` file is this rank's own: it is
+    closed without a second flush.  The error is marked as the same on every
+    rank, so that rank 0 prints it when it failed too, and this rank after the
+    CLI's grace time otherwise: one line either way.
+    """
+    from psph.io.errors import close_quietly, remove_quietly, write_failed
+
+    if f is not None and method == "mpio":
+        _ABANDONED.append(f)
+    else:
+        close_quietly(f)
+    remove_quietly(tmp)
+    err = write_failed(path, exc, needed)
+    err.on_every_rank = True
+    return err
 
 
 def _write_collective(ds, a, offset):

@@ -249,14 +249,20 @@ def write_snapshot_serial(path, arrays: dict, **header) -> None:
     The file is written under a temporary name and renamed, so a crash never
     leaves a half-written snapshot under the final name.
     """
+    from psph.io.errors import hdf5_image, write_file_bytes
+
     tmp = f"{path}.tmp{os.getpid()}"
     n = len(arrays["ParticleIDs"])
-    with h5py.File(tmp, "w") as f:
+
+    def build(f):
         write_header(f, n_total=n, **header)
         dsets = create_datasets(
             f, n, {k: (v.dtype, v.shape[1] if v.ndim > 1 else 1) for k, v in arrays.items()})
         for k, v in arrays.items():
             dsets[k][...] = v
+
+    # made in memory, then written: a full disk is one WriteFailed, no temporary file
+    write_file_bytes(tmp, hdf5_image(build), path)
     os.replace(tmp, path)
 
 

@@ -139,9 +139,25 @@ class StatisticsMonitor:
         }
         self.rows.append(row)
         if self.path and self.rank == 0:
-            with open(self.path, "a") as f:
-                f.write(",".join(_fmt(row[c]) for c in COLUMNS) + "\n")
+            append_line(self.path, ",".join(_fmt(row[c]) for c in COLUMNS) + "\n")
         return row
+
+
+def append_line(path: str, line: str) -> None:
+    """Append one line; on a full disk cut the file back to its earlier lines and raise
+    :class:`psph.io.errors.WriteFailed` (one line naming the file and the space)."""
+    from psph.io.errors import write_failed
+
+    size = os.path.getsize(path) if os.path.exists(path) else 0
+    try:
+        with open(path, "a") as f:
+            f.write(line)
+    except OSError as exc:
+        try:
+            os.truncate(path, size)  # no part of the line stays behind
+        except OSError:
+            pass
+        raise write_failed(path, exc, len(line)) from None
 
 
 def angular_momentum(sim) -> np.ndarray:
@@ -174,8 +190,14 @@ def truncate_statistics(path: str, step: int, every: int, last_step: int | None 
         if s < step or (s == step and at_step):
             keep.append(line)
     tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        f.writelines(keep)
+    try:
+        with open(tmp, "w") as f:
+            f.writelines(keep)
+    except OSError as exc:
+        from psph.io.errors import remove_quietly, write_failed
+
+        remove_quietly(tmp)
+        raise write_failed(tmp, exc, sum(map(len, keep))) from None
     os.replace(tmp, path)
 
 
