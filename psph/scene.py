@@ -299,6 +299,17 @@ SCHEMA = {
                                "loses at most an hour); 0: none"),
         "keep": Key(int, 3, positive, doc="how many of the newest checkpoints are kept"),
     },
+    "guard": {
+        "growth": Key(NUMBER, 1.0e3, lambda v: None if v == 0 or 1 < v < math.inf else
+                      "must be a factor > 1, or 0 to turn the growth check off",
+                      doc="stop when the largest acceleration or specific energy u + v^2/2 "
+                          "grows by more than this factor within [guard] window steps "
+                          "(docs/stability.md); 0: off"),
+        "window": Key(int, 5, in_range(1, 1000),
+                      doc="steps over which [guard] growth is measured"),
+        "energy_error": Key(NUMBER, 1.0, non_negative,
+                            doc="stop when the monitor's |energy error| exceeds this; 0: off"),
+    },
     "parallel": {
         "rebalance_threshold": Key(NUMBER, 1.1, in_range(1.0, 100.0, lo_open=True)),
         "reproducibility": Key(str, "bitwise", choices=("bitwise", "fast"),
@@ -676,6 +687,7 @@ def stored_scene(scene_text: str) -> dict:
 
 def _cross_checks(d: dict, source: str) -> None:
     _resolve_self_term(d)
+    _unstable_checks(d, source)
     dim = d["scene"]["dimension"]
     _adaptive_checks(d, source)
     _switch_checks(d, source)
@@ -741,6 +753,30 @@ def kernel_radius(d: dict) -> float:
     """The interaction radius of a scene dict's kernel: support h (2 h cubic, cutoff h else)."""
     k = d["kernel"]
     return KERNELS[k["type"]](d["scene"]["dimension"], k["cutoff"]).support * k["h"]
+
+
+def _unstable_checks(d: dict, source: str) -> None:
+    """Combinations that diverge, refused before they spend an allocation (docs/stability.md).
+
+    The Flebbe stress with GASPHER's Shepard density (``scheme = "gasper"``):
+    GASPHER's gradient is singular at r -> 0, and with the Shepard density the
+    stress of the closest random pairs throws them apart; the quick ring's
+    largest acceleration grows tenfold per step from the first step and its
+    energy error passes 1 at step 6.  The same ring with the excluded
+    (``gasper_paper``) or volume self term, or with the direct form, does not
+    grow (docs/stability.md gives the figures).
+    """
+    ph, k = d["physics"], d["kernel"]
+    viscous = ph["viscosity"] == "constant" or (ph["viscosity"] == "shakura_sunyaev"
+                                                 and ph["alpha_ss"] > 0)
+    if viscous and ph["viscosity_form"] == "flebbe" and k["type"] == "gasper" \
+            and k["self_term"] == "shepard":
+        raise SceneError(f"{source}: [physics] viscosity_form = 'flebbe' with kernel type "
+                         "'gasper' and self_term 'shepard' (scheme 'gasper') diverges: "
+                         "GASPHER's singular gradient and the Shepard density throw close "
+                         "pairs apart; set physics.viscosity_form = 'direct', or "
+                         "kernel.self_term = 'volume' (or kernel.scheme = 'gasper_paper' or "
+                         "'sph') for the Flebbe stress")
 
 
 def _disc_checks(d: dict, source: str) -> None:
