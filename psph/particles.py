@@ -33,6 +33,8 @@ FIELD_TYPES = {
     "velocity_gradient": (np.float64, 9),
     "viscous_stress": (np.float64, 6),
     "kinematic_viscosity": (np.float64, 1),
+    # the central form's sampling moment c_i (psph.physics.viscosity.sampling_moment)
+    "viscous_moment": (np.float64, 1),
     # block time steps (psph.blocksteps): level, the ticks where the particle's
     # step began and ends, its own time-step limit, its neighbours' finest level
     "time_level": (np.int64, 1),
