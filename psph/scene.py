@@ -204,7 +204,7 @@ SCHEMA = {
         "viscosity": Key(str, "none", choices=("none", "constant", "shakura_sunyaev"),
                          doc="physical shear viscosity (Flebbe et al. 1994, eq. A5-A8)"),
         "nu": Key(NUMBER, 0.0, non_negative, doc="kinematic viscosity for viscosity = constant"),
-        "viscosity_form": Key(str, "flebbe", choices=("flebbe", "direct"),
+        "viscosity_form": Key(str, "flebbe", choices=("flebbe", "direct", "central"),
                               doc="flebbe: stress from the SPH velocity gradient (eq. A5-A8); "
                                   "direct: pairwise second derivatives (Espanol & Revenga "
                                   "2003), for constant eta only (docs/disc.md)"),
