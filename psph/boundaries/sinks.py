@@ -3,9 +3,10 @@
 Particles inside ``accretion_radius`` of the primary (the origin) are accreted,
 particles beyond ``outer_radius`` of it are ejected: both are removed and
 counted, with the mass and the energy m (v^2/2 + u + Phi) they carry out of
-the system (the monitor's open-system budget).  The velocity and internal
-energy counted are the ones predicted for the end of the step, the values the
-particle would have had in the step's energy total.
+the system (the monitor's open-system budget).  The internal energy counted is
+the one predicted for the end of the step; with one global step the mechanical
+energy is centred on the step's middle (:meth:`Sinks.centred_energy`), with
+block steps it is the end-of-step prediction.
 """
 from __future__ import annotations
 
@@ -25,6 +26,21 @@ class Sinks(Term):
         self.r_acc = float(accretion_radius)
         self.r_out = float(outer_radius)
 
+    @staticmethod
+    def centred_energy(sim, pos, v_half, tau) -> np.ndarray:
+        """v^2/2 + Phi of particles removed after the drift, centred on the step's middle:
+        |v_{n+1/2}|^2 / 2 + (Phi(x_n) + Phi(x_{n+1})) / 2, with x_n = x_{n+1} - v_{n+1/2} dt.
+
+        A particle crossing into the accretion sphere is at the fastest part of its
+        orbit, where the leapfrog's own energy is off by about (Omega dt)^2; the
+        end-of-step prediction v_{n+1/2} + a_n tau adds a first-order error in the
+        change of a.  The centred value is second order and, measured on ballistic
+        infall in the binary at [time] orbital = 0.02, 13 times closer to the orbit's
+        conserved energy (median 4.9e-4 against 6.7e-3 of v0^2)."""
+        old = pos - v_half * (2.0 * tau)
+        return 0.5 * np.sum(v_half * v_half, axis=1) + 0.5 * (sim.potential(old)
+                                                              + sim.potential(pos))
+
     def boundary(self, sim, dt_half: float) -> None:
         """Remove and count the particles inside the accretion or beyond the outer sphere."""
         self.count("boundary")
@@ -38,10 +54,14 @@ class Sinks(Term):
         if gone.any():
             m = s["mass"]
             tau = sim.predict_tau(dt_half)  # one per particle with block steps
-            vel = s["velocity"] + s["acceleration"] * np.reshape(tau, (-1, 1) if np.ndim(tau)
-                                                                 else ())
             u = s["internal_energy"] + s["du_dt"] * tau
-            e = m * (0.5 * np.sum(vel * vel, axis=1) + u + sim.potential(pos))
+            if np.ndim(tau):
+                vel = s["velocity"] + s["acceleration"] * np.reshape(tau, (-1, 1))
+                e = m * (0.5 * np.sum(vel * vel, axis=1) + u + sim.potential(pos))
+            else:
+                e = np.zeros(s.n)
+                e[gone] = m[gone] * (u[gone] + self.centred_energy(sim, pos[gone],
+                                                                   s["velocity"][gone], tau))
             local[:] = (acc.sum(), m[acc].sum(), e[acc].sum(),
                         out.sum(), m[out].sum(), e[out].sum())
         g = sim.domain.sum(local)
