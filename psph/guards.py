@@ -275,6 +275,7 @@ RUNAWAY_FIX = {
 #: the contribution -> its name in the diagnostic
 RUNAWAY_NAME = {"flebbe": "the physical viscosity (Flebbe stress, viscosity_form 'flebbe')",
                 "direct": "the physical viscosity (viscosity_form 'direct')",
+                "central": "the physical viscosity (viscosity_form 'central')",
                 "hydro": "hydro (pressure and artificial viscosity)",
                 "gravity": "gravity"}
 

@@ -555,8 +555,8 @@ def format_disc_report(rep: dict) -> str:
                      "specific energy; code units)")
         for name in ("injected", "accreted", "ejected", "present"):
             c = en[name]
-            lines.append(f"  {name:<9s} {c['mass']:10.4g} {c['energy']:+11.4g} "
-                         f"{c['specific']:+10.4g}")
+            spec = f"{c['specific']:+10.4g}" if c["mass"] > 0 else f"{'-':>10s}"
+            lines.append(f"  {name:<9s} {c['mass']:10.4g} {c['energy']:+11.4g} {spec}")
         lines.append(f"  radiated  {'':10s} {en['radiated']['energy']:+11.4g}   (removed by "
                      "the disc thermodynamics; negative: added)")
         lines.append(f"  closure   E - E0 - (E_in - E_acc - E_ej - E_rad) = {en['closure']:+.3g} "
