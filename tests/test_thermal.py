@@ -226,3 +226,15 @@ def test_rate_injection_positions_are_a_gaussian_stream_without_close_pairs():
     # no pair of a layer closer than a third of h
     layer = inj.positions(0, inj.n_layer, 0.0)
     assert pdist(layer).min() > scene.kernel.h / 3
+
+
+def test_thermal_term_and_its_field_exist_only_when_the_scene_names_it():
+    """The ideal-gas ring has no thermal term and no heating field; the locally
+    isothermal ring has both, and its kicks are counted (two per step)."""
+    plain = Simulation(ring_scene())
+    assert plain.thermal is None and not plain.store.has("heating")
+    iso = Simulation(ring_scene(eos={"type": "locally_isothermal", **PROFILE}))
+    assert iso.store.has("heating")
+    for _ in range(3):
+        iso.step()
+    assert iso.thermal.calls["kick"] == 6
