@@ -127,6 +127,14 @@ def occupied_injectors_hinted(pos, ids, inj, radius, lo, hi, hint):
     return out
 
 
+def _scene_inputs(scene):
+    """([injection], the binary's units, h, the particle spacing) of a scene."""
+    from psph.units import BinaryUnits
+
+    inj = scene.injection
+    return inj, BinaryUnits.from_scene(scene), scene.kernel.h, inj.spacing * scene.kernel.h
+
+
 def _thermal_u(sim, pos, u_default):
     """The internal energy of new particles at ``pos``: the scene's injection
     temperature, or the locally isothermal profile's."""
@@ -160,12 +168,7 @@ class Injection(Term):
 
     @classmethod
     def from_scene(cls, scene):
-        from psph.units import BinaryUnits
-
-        inj = scene.injection
-        units = BinaryUnits.from_scene(scene)
-        h = scene.kernel.h
-        spacing = inj.spacing * h
+        inj, units, h, spacing = _scene_inputs(scene)
         x_l1 = lagrange_l1(units.primary_mass)
         apex = np.array([x_l1, 0.0, 0.0])
         pts = cone_points(apex, inj.aperture, inj.length, spacing, scene.dim)
@@ -276,12 +279,7 @@ class RateInjection(Term):
 
     @classmethod
     def from_scene(cls, scene):
-        from psph.units import BinaryUnits
-
-        inj = scene.injection
-        units = BinaryUnits.from_scene(scene)
-        h = scene.kernel.h
-        spacing = inj.spacing * h
+        inj, units, h, spacing = _scene_inputs(scene)
         rate = inj.mass_rate / units.mass_rate
         return cls(spacing ** scene.dim, rate, units.speed_code(inj.velocity),
                    units.u_code(inj.temperature), h, inj.stream_width, inj.stream_angle,
