@@ -55,8 +55,8 @@ BETA = ["--set", "eos.type=ideal", "--set", "cooling.kind=beta", "--set", "cooli
 @pytest.mark.slow
 @pytest.mark.parametrize("scene, steps, extra", [("disc_inviscid", 200, []),
                                                  ("disc_viscous", 200, BUSY),
-                                                 ("disc_cooled", 200, []),
-                                                 ("disc_cooled", 200, BETA)])
+                                                 ("disc_cooled", 400, []),
+                                                 ("disc_cooled", 400, BETA)])
 def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps, extra):
     base = ["run", f"jobs/{scene}.toml", "--preset", "quick", "--steps", str(steps),
             "--overwrite", *extra]
@@ -70,7 +70,9 @@ def test_quick_disc_bitwise_on_1_2_3_ranks_and_resumed(tmp_path, scene, steps, e
     ref = last_snapshot(ref_dir)
     stats = read_statistics(ref_dir / "statistics.csv")
     # the run creates particles and has a disc forming
-    assert ref[0].step == steps and stats["injected_count"][-1] > (10 if scene == "disc_cooled" else 16)
+    # (the cooled disc's stream starts empty and its dt_max is 3e-4: 400 steps hold about
+    # 18 particles; the cone scenes fill their 16 injectors at once)
+    assert ref[0].step == steps and stats["injected_count"][-1] > (14 if scene == "disc_cooled" else 16)
     if scene == "disc_cooled":
         # the thermodynamics removed (or added) energy
         assert stats["radiated_energy"][-1] != 0.0
