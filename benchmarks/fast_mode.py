@@ -32,7 +32,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from psph.bench_step import _LoopClock, machine_info, step_scene  # noqa: E402
 from psph.simulation import Simulation  # noqa: E402
 
-#: (kernel, mean neighbours inside the support): the issue's two reference settings
+#: (kernel, mean neighbours inside the support): psph's two reference settings
 SETTINGS = (("gasper", 100.0), ("cubic", 57.0))
 
 

@@ -6,7 +6,7 @@
 # Steps, each skipped when already done:
 #   1. Debian packages: Open MPI, parallel HDF5 (libhdf5-openmpi-dev), compilers, python3-venv
 #   2. a virtual environment at .venv/ in the repository root
-#   3. h5py built from source against the parallel HDF5 (DESIGN.md section 8);
+#   3. h5py built from source against the parallel HDF5 (docs/architecture.md section 8);
 #      if that build fails, plain h5py from a wheel (serial snapshots still work)
 #   4. psph installed editable with its [test] and [analysis] (yt) extras
 # Set PSPH_SKIP_APT=1 to skip step 1 (e.g. on a cluster with modules, see docs/cluster.md).

@@ -46,7 +46,7 @@ KERNELS = ("gasper", "cubic")
 #: steps timed per run (after the warm-up step), and runs per point
 STEPS = 7
 REPEATS = 1
-#: the issue's acceptance: a <= A_MAX, bytes per particle at the largest N <= BYTES_MAX
+#: psph's scaling targets: a <= A_MAX, bytes per particle at the largest N <= BYTES_MAX
 A_MAX = 1.1
 BYTES_MAX = 1024
 
@@ -262,7 +262,7 @@ def markdown_table(rows) -> str:
 
 
 def acceptance_lines(rows) -> list:
-    """The issue's two criteria, per kernel, as measured."""
+    """The two scaling targets, per kernel, as measured."""
     out = []
     for kernel, s in summarise(rows).items():
         if "a_cpu" in s:

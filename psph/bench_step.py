@@ -72,7 +72,7 @@ def step_scene(dim: int, n: int, kernel: str = "gasper", cutoff: float = CUTOFF,
         "scene": {"name": f"bench_step_{dim}d_{kernel}", "dimension": dim, "end_time": 1e30,
                   "description": "psph bench step: jittered periodic lattice"},
         # GASPHER as the paper prints it (j != i): the form the throughput figures and the
-        # issue's baseline measured; the Shepard default adds two passes (docs/performance.md)
+        # baseline measured; the Shepard default adds two passes (docs/performance.md)
         "kernel": {"type": kernel, "h": radius / spec.support, "cutoff": float(cutoff)}
         | ({"self_term": "exclude"} if kernel == "gasper" else {}),
         "eos": {"type": "ideal", "gamma": GAMMA},

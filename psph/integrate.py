@@ -1,4 +1,4 @@
-"""Kick-drift-kick leapfrog (DESIGN.md section 2).
+"""Kick-drift-kick leapfrog (docs/architecture.md section 2).
 
     v_{1/2} = K(v_n, a_n, dt/2),   u_{1/2} = u_n + (du/dt)_n dt/2
     x_{n+1} = x_n + v_{1/2} dt;  wrap, migrate, boundary pass (sinks, merging, injectors)

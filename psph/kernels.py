@@ -10,7 +10,7 @@ so the branch folds away and their kernel pass (:func:`kernel_w_rows`,
 :func:`kernel_f_rows`) vectorises; in the generic loops it is the same branch
 for every pair.
 
-Conventions (paper eq. 6-8, DESIGN.md section 3):
+Conventions (paper eq. 6-8, docs/architecture.md section 3):
 
 * ``q = r / h``; every kernel is evaluated from ``r2 = r**2`` so that the
   GASPHER 3D kernel and the Gaussian need no square root.

@@ -5,7 +5,7 @@ computes the same integer cell coordinates for the same point; a rank only
 allocates the block of cells its particles (owned and ghosts) occupy.
 Particles are sorted by (cell, id): a particle's sums then run over its
 neighbour cells in a fixed offset order and, within a cell, in id order,
-whatever the decomposition (DESIGN.md section 4) -- the basis of results
+whatever the decomposition (docs/architecture.md section 4) -- the basis of results
 that agree to the last bit on any rank count.
 
 ``cells_per_cutoff`` k > 1 makes cells of size cutoff/k, so fewer candidates

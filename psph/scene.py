@@ -1,4 +1,4 @@
-"""Scene files: TOML -> validated, frozen configuration (DESIGN.md section 6).
+"""Scene files: TOML -> validated, frozen configuration (docs/architecture.md section 6).
 
 A scene has the sections ``[scene]``, ``[kernel]``, ``[eos]``, ``[physics]``,
 ``[time]``, ``[boundaries]``, ``[setup]``, ``[parallel]`` and optional named

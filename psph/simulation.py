@@ -1,4 +1,4 @@
-"""The step loop (DESIGN.md section 2): kick, drift, boundaries, ghosts, density, forces, kick.
+"""The step loop (docs/architecture.md section 2): kick, drift, boundaries, ghosts, density, forces, kick.
 
 :class:`Simulation` owns the particle store, the clock, the resolved physics
 and the scene's list of terms (:mod:`psph.physics.terms`); a *domain*

@@ -1,4 +1,4 @@
-"""Code units of a close binary, and the conversions a disc scene needs (DESIGN section 3).
+"""Code units of a close binary, and the conversions a disc scene needs (docs/architecture.md section 3).
 
 Code units: G (M1 + M2) = 1, separation d = 1, so the orbital angular
 velocity is 1 and the period 2 pi.  The gas does not self-gravitate, so its

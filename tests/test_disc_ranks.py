@@ -7,7 +7,7 @@ psph once per rank instead of once per rank of every run.
 200 steps each; the viscous one with its spheres and merging distance set so
 that every kind of event happens within them (``BUSY``).
 
-Particles are created and removed as functions of global state (DESIGN section 4):
+Particles are created and removed as functions of global state (docs/architecture.md section 4):
 ids from the injectors' formula, removal by position, merges by mutual nearest
 pairs.  A run stopped half way and resumed on another rank count continues
 bit for bit.

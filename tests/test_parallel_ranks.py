@@ -55,7 +55,7 @@ def test_acceptance_sod_3d_50_steps_on_1_2_3_4_ranks(tmp_path, kernel, preset, p
     run = {p: (p, ["run", SCENE, "--out", tmp_path / f"p{p}", "--overwrite", *args])
            for p in (1, 2, 3, 4)}
     # when run on 1, 2, 3 and 4 (oversubscribed) ranks: one mpirun -n 4 job, one run
-    # after the other; the acceptance run as the issue states it, `psph run` under
+    # after the other; the acceptance run as psph's target states it, `psph run` under
     # `mpirun -n P` for each P
     if preset == "full":
         for p, cmd in run.values():

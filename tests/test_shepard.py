@@ -34,7 +34,7 @@ def test_a_uniform_gas_reads_its_density_within_one_percent(dim, k, ratio, jitte
     # given a periodic lattice of unit density (perfect or 0.3 dx jittered)
     sim = Simulation(box(dim, k, ratio, jitter))
     # then the mean Shepard density is the true one within the bound (measured above; the
-    # bounds leave 1 % at most: the target)
+    # bounds leave 1 % at most: psph's target for a uniform gas)
     assert abs(float(np.mean(sim.store["density"])) - 1.0) < bound
 
 

@@ -5,7 +5,7 @@
 ``max``, ``scatter_initial``, ``write_snapshot``), so the step loop runs
 unchanged under ``mpirun -n P``.
 
-Why the particle state is bitwise independent of P (DESIGN.md section 4):
+Why the particle state is bitwise independent of P (docs/architecture.md section 4):
 
 * a particle's sums run over the global cell grid in (cell, id) order, so they
   only need every particle within the cutoff to be present; the ghost import

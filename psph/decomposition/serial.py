@@ -3,7 +3,7 @@
 A domain owns what crosses a boundary: wrapping positions, importing ghost
 particles within the interaction cutoff (periodic images here; neighbouring
 ranks' particles too in :mod:`psph.decomposition`), refreshing the ghosts'
-density-pass results (the second exchange of DESIGN.md section 2) and the
+density-pass results (the second exchange of docs/architecture.md section 2) and the
 global reductions.  The simulation only talks to this interface, so the MPI
 domain slots in without touching the step loop.
 """

@@ -1,6 +1,6 @@
 """Checkpoints: the full state of a run, to continue it bit for bit on any rank count.
 
-DESIGN.md section 5.  One HDF5 file per checkpoint::
+docs/architecture.md section 5.  One HDF5 file per checkpoint::
 
     /Particles/<field>   every particle-store field over all particles (global
                          datasets; rows in rank order, each rank's rows in its

@@ -1,4 +1,4 @@
-"""Parallel snapshot writers: one HDF5 file written by every rank (DESIGN.md section 5).
+"""Parallel snapshot writers: one HDF5 file written by every rank (docs/architecture.md section 5).
 
 Rank r's particles (in its local, id-sorted order) fill the rows
 ``[offset_r, offset_r + n_r)`` of every ``/PartType0`` dataset, offsets in rank

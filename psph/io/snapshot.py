@@ -1,4 +1,4 @@
-"""HDF5 snapshots in the SWIFT layout (DESIGN.md section 5).
+"""HDF5 snapshots in the SWIFT layout (docs/architecture.md section 5).
 
 One file per output.  ``/Header`` carries length-1 array attributes (a scalar
 makes swiftsimio fail), ``/Units`` the cgs values of the scene's five code

@@ -1,6 +1,6 @@
 """External gravity: a close binary in its corotating frame, or a point mass.
 
-Binary (DESIGN section 3, paper section 6.1): code units G (M1 + M2) = 1,
+Binary (docs/architecture.md section 3, paper section 6.1): code units G (M1 + M2) = 1,
 separation 1, frame corotating with Omega = z (period 2 pi), centred on the
 primary; the secondary sits at r2 = (1, 0, 0).  The acceleration of the gas
 (eq. 2) is

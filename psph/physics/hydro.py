@@ -3,7 +3,7 @@
 Momentum (eq. A3, symmetric pressure term):
     dv_i/dt = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad_i W_ij
 Internal energy (the conservative companion of A3; the total-energy eq. A4
-as printed has its velocity indices swapped, DESIGN.md section 3):
+as printed has its velocity indices swapped, docs/architecture.md section 3):
     du_i/dt = sum_j m_j (p_i/rho_i^2 + Pi_ij/2) v_ij . grad_i W_ij
 Artificial viscosity, Monaghan (1992), for approaching pairs (v_ij.x_ij < 0):
     mu_ij = h v_ij.x_ij / (r_ij^2 + xi^2 h^2),

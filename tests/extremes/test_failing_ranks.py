@@ -25,7 +25,7 @@ MPIRUN = shutil.which("mpirun")
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 pytestmark = pytest.mark.skipif(MPIRUN is None, reason="no mpirun")
 
-#: every rank must have ended by then (the issue's "within seconds", with room for
+#: every rank must have ended by then (psph's "within seconds", with room for
 #: start-up on a loaded 2-core machine)
 DEADLINE_S = 30.0
 

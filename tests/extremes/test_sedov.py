@@ -37,7 +37,7 @@ def test_point_explosion_shock_radius_within_2h_of_the_similarity_solution(tmp_p
     measured = measured_shock_radius(last["position"], last["density"], [0.5 * s.length] * 3,
                                      s.rho, dx)
     # measured: R = 0.398 against 0.3475, +0.67 h (the smoothed front leans outwards);
-    # 2 h = 0.15 is the bound
+    # 2 h = 0.15 is psph's bound
     assert abs(measured - exact) < 2 * scene.kernel.h, (measured, exact)
     assert exact + 2 * scene.kernel.h < 0.5 * s.length  # the shock never met its images
     # energy: measured error -2.5e-4 (the hot centre's first steps)
