@@ -156,6 +156,9 @@ class Thermal(Term):
         self.beta = float(beta)
         #: this rank's radiated energy of the current step, summed at its end
         self._radiated = 0.0
+        #: (n, u_eq, Omega) at the drifted positions, from :meth:`predict`: the step's
+        #: closing kick is at the same positions and rows, so it takes them
+        self._at_drifted = None
 
     @property
     def isothermal(self) -> bool:
@@ -171,20 +174,26 @@ class Thermal(Term):
                        c.beta)
         return None
 
-    def _advance(self, s, u0, tau, rows=None):
-        pos = s["position"] if rows is None else s["position"][rows]
-        heat = s["heating"] if rows is None else s["heating"][rows]
-        omega = self.profile.omega(pos) if self.beta else None
-        return relax(u0, heat, self.profile.u_eq(pos), omega, self.beta, tau), heat
+    def _profile_at(self, pos):
+        """(u_eq, Omega) at ``pos`` (Omega only with cooling)."""
+        return self.profile.u_eq(pos), self.profile.omega(pos) if self.beta else None
+
+    def _advance(self, s, u0, tau, at=None):
+        u_eq, omega = self._profile_at(s["position"]) if at is None else at
+        heat = s["heating"]
+        return relax(u0, heat, u_eq, omega, self.beta, tau), heat
 
     def kick(self, sim, tau, last: bool) -> None:
         """u of every moving particle after a half kick of ``tau``; ``last``: the step's
         second half kick, which sums the step's radiated energy over the ranks."""
         self.count("kick")
         s = sim.store
+        at, self._at_drifted = self._at_drifted, None
+        if at is not None and (not last or at[0] != s.n):
+            at = None
         if s.n:
             u0 = s["internal_energy"]
-            u, heat = self._advance(s, u0, tau)
+            u, heat = self._advance(s, u0, tau, None if at is None else at[1:])
             move = ~s["fixed"]
             if not move.all():
                 u = np.where(move, u, u0)
@@ -203,7 +212,9 @@ class Thermal(Term):
         s = sim.store
         if not s.n:
             return s["internal_energy"].copy()
-        u, _ = self._advance(s, s["internal_energy"], tau)
+        at = self._profile_at(s["position"])
+        self._at_drifted = (s.n,) + at
+        u, _ = self._advance(s, s["internal_energy"], tau, at)
         return np.where(s["fixed"], s["internal_energy"], u)
 
     def initial(self, sim) -> None:
