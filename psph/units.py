@@ -119,6 +119,12 @@ def describe_units(scene) -> str:
             f"  injection: {inj['velocity']:g} km/s = {units.speed_code(inj['velocity']):.4g}, "
             f"{inj['temperature']:g} K = u {units.u_code(inj['temperature']):.4g}, particle "
             f"mass {m:.4g} = {m * units.mass:.4g} g")
+        if inj.get("mode") == "rate":
+            rate = inj["mass_rate"] / units.mass_rate
+            lines.append(f"  stream: {inj['mass_rate']:g} g/s = {rate:.4g} (code), "
+                         f"{rate / m:.4g} particles per time unit "
+                         f"({2 * math.pi * rate / m:.4g} per orbit), width "
+                         f"{inj['stream_width']:g}")
     for sec, what in (("eos", "locally isothermal"), ("cooling", "beta cooling")):
         s = d.get(sec, {})
         on = s.get("type") == "locally_isothermal" if sec == "eos" else s.get("kind") == "beta"
@@ -129,13 +135,6 @@ def describe_units(scene) -> str:
             lines.append(f"  {what}: H/R = {s['aspect_ratio']:g} at R = {s['r0']:g} "
                          f"(T = {t_k:.3g} K), c_s ~ R^-{s['q']:g} about the "
                          f"{s['centre']}{extra}")
-    if inj.get("enabled"):
-        if inj.get("mode") == "rate":
-            rate = inj["mass_rate"] / units.mass_rate
-            lines.append(f"  stream: {inj['mass_rate']:g} g/s = {rate:.4g} (code), "
-                         f"{rate / m:.4g} particles per time unit "
-                         f"({2 * math.pi * rate / m:.4g} per orbit), width "
-                         f"{inj['stream_width']:g}")
     return "\n".join(lines)
 
 
